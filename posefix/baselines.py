@@ -1,0 +1,98 @@
+"""Repair baselines that need no weights: linear interpolation and PCA low-rank completion.
+
+Both are repair stages for ``Pipeline(pre=...)``: a user with no trained model
+still gets complete sequences.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from posefix.errors import PosefixInputError
+from posefix.stages import RepairResult, RepairStage
+
+
+def interpolate_missing(positions: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Fill missing joints by linear interpolation in time, holding the edges.
+
+    ``positions`` (..., T, J, 3), ``mask`` (..., T, J). A joint never observed
+    in a sequence takes the mean of the joints observed in each frame; a
+    sequence with nothing observed is an error.
+    """
+    positions = np.asarray(positions, dtype=np.float64)
+    mask = np.asarray(mask, dtype=bool)
+    flat = np.nan_to_num(positions.reshape((-1,) + positions.shape[-3:]), nan=0.0)
+    seen = mask.reshape((-1,) + mask.shape[-2:])
+    if not seen.any(axis=(1, 2)).all():
+        raise PosefixInputError("every joint is missing in every frame; there is nothing to repair from")
+    frames = flat.shape[1]
+    index = np.arange(frames)[None, :, None]
+    # Nearest observed frame before and after each frame, per joint.
+    before = np.maximum.accumulate(np.where(seen, index, -1), axis=1)
+    after = np.flip(np.minimum.accumulate(np.flip(np.where(seen, index, frames), axis=1), axis=1), axis=1)
+    never = ~seen.any(axis=1, keepdims=True)
+    before = np.where(before < 0, after, before)
+    after = np.where(after >= frames, before, after)
+    before = np.clip(before, 0, frames - 1)
+    after = np.clip(after, 0, frames - 1)
+    span = np.maximum(after - before, 1)
+    weight = np.where(after > before, (index - before) / span, 0.0)[..., None]
+    lo = np.take_along_axis(flat, before[..., None], axis=1)
+    hi = np.take_along_axis(flat, after[..., None], axis=1)
+    out = (1 - weight) * lo + weight * hi
+    if never.any():
+        out = _fill_unseen_joints(out, np.broadcast_to(never, seen.shape), seen)
+    return out.reshape(positions.shape)
+
+
+def _fill_unseen_joints(out: np.ndarray, never: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    # A joint missing in the whole sequence sits at the mean of the joints seen in each
+    # frame (frames with nothing seen hold the nearest frame that has something).
+    known = ~never[..., None]
+    mean = (out * known).sum(axis=2, keepdims=True) / np.maximum(known.sum(axis=2, keepdims=True), 1)
+    return np.where(known, out, mean)
+
+
+class LinearInterpolation(RepairStage):
+    """Missing joints from linear interpolation in time (edges held); observed joints kept."""
+
+    name = "linear-interp"
+
+    def repair_batch(self, positions, mask, confidence=None) -> RepairResult:
+        filled = interpolate_missing(positions, mask)
+        return RepairResult(positions=filled.astype(np.float32), uncertainty=None)
+
+
+def low_rank_complete(positions: np.ndarray, mask: np.ndarray, rank: int = 12, iterations: int = 50) -> np.ndarray:
+    """Hard-impute: start from linear interpolation, then alternate a rank-``rank``
+    PCA of each (frames x coordinates) window with putting the observed values back."""
+    filled = interpolate_missing(positions, mask)
+    shape = filled.shape
+    frames, joints = shape[-3], shape[-2]
+    matrix = filled.reshape(-1, frames, joints * 3)
+    observed = np.repeat(np.asarray(mask, dtype=bool)[..., None], 3, axis=-1).reshape(matrix.shape)
+    target = matrix.copy()
+    k = min(rank, frames - 1, joints * 3)
+    for _ in range(iterations):
+        mean = matrix.mean(axis=1, keepdims=True)
+        u, s, vt = np.linalg.svd(matrix - mean, full_matrices=False)
+        approx = (u[..., :k] * s[:, None, :k]) @ vt[:, :k] + mean
+        matrix = np.where(observed, target, approx)
+    return matrix.reshape(shape)
+
+
+class PCACompletion(RepairStage):
+    """Missing joints from low-rank (PCA) completion of each window; observed joints kept."""
+
+    name = "pca"
+
+    # Rank 12 had the lowest r-ADE on train-split windows (8, 12, 16, 20 tried).
+    def __init__(self, rank: int = 12, iterations: int = 50):
+        if rank < 1:
+            raise PosefixInputError(f"rank must be at least 1, got {rank}")
+        self.rank = rank
+        self.iterations = iterations
+
+    def repair_batch(self, positions, mask, confidence=None) -> RepairResult:
+        filled = low_rank_complete(positions, mask, self.rank, self.iterations)
+        return RepairResult(positions=filled.astype(np.float32), uncertainty=None)

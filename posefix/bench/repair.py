@@ -1,0 +1,75 @@
+"""The repair benchmark: every corruption, every available method, r-ADE and denoising error."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from posefix.bench.protocols import WindowSet
+from posefix.bench.records import Record
+from posefix.corrupt import NOISY_PATTERNS, PATTERNS, corrupt
+from posefix.metrics import joint_errors
+from posefix.stages import RepairStage
+
+
+def corrupt_windows(clean: np.ndarray, pattern: str, skeleton: str, seed: int = 0):
+    """The same seeded corruption for every run: window i uses Generator([seed, i])."""
+    corrupted = [corrupt(w, pattern, np.random.default_rng([seed, i]), skeleton) for i, w in enumerate(clean)]
+    return np.stack([c.positions for c in corrupted]), np.stack([c.mask for c in corrupted])
+
+
+def _mean_error(pred, target, where) -> float:
+    errors = joint_errors(pred, target)
+    return float(errors[where].mean()) if where.any() else float("nan")
+
+
+def _oracle(samples: np.ndarray, target: np.ndarray, where: np.ndarray) -> np.ndarray:
+    """Per window, the sample closest to the ground truth over ``where`` (not usable at run time)."""
+    errors = np.linalg.norm(samples - target[None], axis=-1)  # (S, B, T, J)
+    per_window = (errors * where[None]).sum(axis=(2, 3)) / np.maximum(where.sum(axis=(1, 2)), 1)[None]
+    best = per_window.argmin(axis=0)
+    return samples[best, np.arange(samples.shape[1])]
+
+
+def run_repair_bench(
+    windows: WindowSet,
+    methods: dict[str, RepairStage],
+    *,
+    patterns=PATTERNS,
+    seed: int = 0,
+    samples: int = 5,
+    steps: int | None = None,
+    on_progress=None,
+) -> list[Record]:
+    """Records of r-ADE (missing joints) and, for noisy patterns, the error on observed joints before/after."""
+    clean = windows.windows
+    records: list[Record] = []
+    common = dict(n_windows=len(clean), task="repair", protocol=windows.protocol)
+    for pattern in patterns:
+        observed, mask = corrupt_windows(clean, pattern, windows.skeleton, seed)
+        missing = ~mask
+        noisy = pattern in NOISY_PATTERNS
+        if noisy:
+            records.append(Record("input (no repair)", pattern, "observed error", _mean_error(np.nan_to_num(observed), clean, mask), seconds=0.0, **common))
+        for name, method in methods.items():
+            runs = [(name, False)]
+            if noisy and getattr(method, "supports_denoise", False):
+                runs.append((f"{name} (denoise)", True))
+            for label, denoise in runs:
+                start = time.perf_counter()
+                if hasattr(method, "supports_denoise"):
+                    result = method.repair(observed, mask, samples=samples, steps=steps, seed=seed, denoise=denoise)
+                else:
+                    result = method.repair(observed, mask)
+                seconds = time.perf_counter() - start
+                records.append(Record(label, pattern, "r-ADE", _mean_error(result.positions, clean, missing), seconds=seconds, **common))
+                if noisy:
+                    records.append(Record(label, pattern, "observed error", _mean_error(result.positions, clean, mask), seconds=seconds, **common))
+                if result.samples is not None and len(result.samples) > 1:
+                    best = _oracle(result.samples, clean, missing)
+                    records.append(Record(f"{label} oracle best-of-{len(result.samples)}", pattern, "r-ADE",
+                                          _mean_error(best, clean, missing), seconds=seconds, kind=f"oracle best-of-{len(result.samples)}", **common))
+            if on_progress:
+                on_progress()
+    return records

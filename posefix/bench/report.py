@@ -1,0 +1,38 @@
+"""Turn benchmark records into the tables the project reports."""
+
+from __future__ import annotations
+
+from rich.table import Table
+
+from posefix.bench.records import Record, pivot_table
+
+
+def repair_tables(records: list[Record]) -> list[Table]:
+    tables = [pivot_table([r for r in records if r.metric == "r-ADE"], "r-ADE (mm) on the joints missing in the input",
+                          rows="method", columns="corruption")]
+    observed = [r for r in records if r.metric == "observed error"]
+    if observed:
+        tables.append(pivot_table(observed, "error (mm) on observed, noisy joints: input vs after repair",
+                                  rows="method", columns="corruption"))
+    seconds = [Record(r.method, r.corruption, "seconds", r.seconds, r.n_windows, r.seconds) for r in records
+               if r.metric == "r-ADE" and r.kind == "deployable"]
+    tables.append(pivot_table(seconds, "seconds for all windows", rows="method", columns="corruption", fmt="{:.2f}"))
+    return tables
+
+
+def forecast_tables(records: list[Record]) -> list[Table]:
+    tables = []
+    for condition in dict.fromkeys(r.corruption for r in records):
+        chosen = [r for r in records if r.corruption == condition]
+        tables.append(pivot_table(chosen, f"MPJPE (mm), input: {condition}", rows="method", columns="metric"))
+    return tables
+
+
+def speed_tables(records: list[Record]) -> list[Table]:
+    table = pivot_table(records, "repair speed (50-frame window, 2 threads)", rows="method", columns="metric")
+    reference = [r.value for r in records if r.method.startswith("reference")]
+    if reference:
+        table.caption = "reference / method at batch 1: " + ", ".join(
+            f"{r.method}: {reference[0] / r.value:.0f}x" for r in records
+            if r.metric == "ms/window @ batch 1" and not r.method.startswith("reference"))
+    return [table]

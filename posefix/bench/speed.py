@@ -1,0 +1,49 @@
+"""Repair speed: ms per window at batch 1 and windows per second at batch 64, per sampler and step count.
+
+The paper's network (``reference``) is timed in the same run, so the ratio is measured, not remembered.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch
+
+from posefix.bench.records import Record
+from posefix.bench.repair import corrupt_windows
+from posefix.diffusion import reference_config
+from posefix.models.repairer import Repairer
+
+DEFAULT_SETTINGS = ((1, 1), (2, 1), (5, 1), (5, 5), (10, 5), (50, 1))  # (steps, samples); 50 steps = DDPM
+
+
+def _time(fn, repeats: int) -> float:
+    fn()  # warm-up
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def run_speed_bench(repairer: Repairer, clean: np.ndarray, *, settings=DEFAULT_SETTINGS, repeats: int = 5,
+                    with_reference: bool = True, threads: int = 2) -> list[Record]:
+    """Times on corrupted (random-joints-0.4) windows of ``clean`` (N >= 64, T = window)."""
+    torch.set_num_threads(threads)
+    observed, mask = corrupt_windows(clean[:64], "random-joints-0.4", repairer.skeleton)
+    records = []
+    common = dict(corruption="random-joints-0.4", task="speed", n_windows=1)
+    for steps, samples in settings:
+        label = f"{'ddpm' if steps == repairer.config.diffusion_steps else 'ddim'} {steps} steps x {samples} samples"
+        one = _time(lambda: repairer.repair(observed[0], mask[0], steps=steps, samples=samples, seed=0), repeats)
+        records.append(Record(label, metric="ms/window @ batch 1", value=one * 1000, seconds=one, **common))
+        many = _time(lambda: repairer.repair(observed, mask, steps=steps, samples=samples, seed=0), max(1, repeats // 2))
+        records.append(Record(label, metric="windows/s @ batch 64", value=len(observed) / many, seconds=many,
+                              **{**common, "n_windows": len(observed)}))
+    if with_reference:
+        reference = Repairer(repairer.config.model_copy(update={"network": reference_config(repairer.config.window, clean.shape[2])}))
+        ref = _time(lambda: reference.repair(observed[0], mask[0], steps=reference.config.diffusion_steps, samples=1, seed=0), 1)
+        records.append(Record("reference (paper network, ddpm 50 x 1)", metric="ms/window @ batch 1", value=ref * 1000, seconds=ref, **common))
+    return records

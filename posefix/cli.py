@@ -1,0 +1,309 @@
+"""The ``posefix`` command line: thin commands over the library.
+
+Every command exits 0 on success, 2 with a one-line reason on bad input, and
+never writes over its input file.
+"""
+
+from __future__ import annotations
+
+import sys
+from enum import Enum
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import typer
+from rich.console import Console
+
+from posefix.errors import PosefixError, PosefixInputError
+
+app = typer.Typer(
+    help="posefix: repair occluded, noisy 3D pose sequences and make frozen forecasters robust to them.\n\n"
+    "Files are .npz with 'positions' (T, J, 3) in mm (NaN = missing), optional 'mask', 'confidence', "
+    "'fps' and 'skeleton'. Run `posefix demo` for a tour on a bundled sample.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+train_app = typer.Typer(help="Train the models posefix ships, on the CMU-Mocap train split.", no_args_is_help=True)
+app.add_typer(train_app, name="train")
+console = Console()
+err_console = Console(stderr=True)
+
+
+def _default_output(source: Path, tag: str) -> Path:
+    name = source.name[:-4] if source.name.endswith(".npz") else source.stem
+    return source.with_name(f"{name}.{tag}.npz")
+
+
+@app.command()
+def convert(
+    source: Path = typer.Argument(..., help="CMU (117 columns) or Human3.6M (99 columns) exp-map text file."),
+    output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output .npz (default: SOURCE with .npz)."),
+    fps: float = typer.Option(25.0, help="Frame rate to resample to (CMU files are 120 Hz, Human3.6M 50 Hz)."),
+    skeleton: Optional[str] = typer.Option(None, help="Joint subset: cmu38/cmu25 or h36m32/h36m22/h36m17 (default cmu25 / h36m22)."),
+    format: Optional[str] = typer.Option(None, "--format", help="cmu or h36m; recognised from the column count when left out."),
+):
+    """Convert an exp-map text file to canonical positions (mm, root-relative, y up)."""
+    from posefix.io import read_expmap, save
+
+    if format not in (None, "cmu", "h36m"):
+        raise PosefixInputError(f"--format must be cmu or h36m, got {format!r}")
+    sequence = read_expmap(source, fps=fps, skeleton=skeleton, format=format)
+    output = output or source.with_suffix(".npz")
+    save(output, sequence, source=source)
+    console.print(f"wrote {output}: {sequence.num_frames} frames at {fps:g} fps, skeleton {sequence.skeleton}")
+
+
+@app.command("corrupt")
+def corrupt_command(
+    source: Path = typer.Argument(..., help="A complete .npz sequence."),
+    pattern: str = typer.Option(..., "--pattern", "-p", help="random-joints-P, leg-arm, structured-leg, missing-frames, gauss-SIGMA or estimator."),
+    output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output .npz (default: SOURCE.corrupted.npz)."),
+    seed: int = typer.Option(0, help="Seed of the random draws."),
+):
+    """Apply one of the benchmark's seeded occlusion/noise patterns to a clean sequence."""
+    from posefix.corrupt import corrupt
+    from posefix.io import load, save
+
+    sequence = load(source)
+    if not sequence.mask.all():
+        raise PosefixInputError(f"{source}: already has missing joints; corrupt a complete sequence")
+    corrupted = corrupt(sequence.positions, pattern, seed, sequence.skeleton)
+    output = output or _default_output(source, "corrupted")
+    save(output, sequence.with_positions(corrupted.positions, corrupted.mask), source=source)
+    console.print(f"wrote {output}: {pattern}, {100 * (1 - corrupted.mask.mean()):.1f}% of joints missing")
+
+
+class RepairMethod(str, Enum):
+    repairer = "repairer"
+    linear = "linear"
+    pca = "pca"
+
+
+def _repair_stage(method: RepairMethod, model: str):
+    from posefix.baselines import LinearInterpolation, PCACompletion
+    from posefix.models import Repairer
+
+    if method == RepairMethod.linear:
+        return LinearInterpolation()
+    if method == RepairMethod.pca:
+        return PCACompletion()
+    return Repairer.from_pretrained(model)
+
+
+@app.command()
+def repair(
+    source: Path = typer.Argument(..., help=".npz with missing joints (NaN or mask False)."),
+    output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output .npz (default: SOURCE.repaired.npz)."),
+    model: str = typer.Option("cmu25", "--model", help="Shipped model name (see `posefix models`) or a model folder."),
+    method: RepairMethod = typer.Option(RepairMethod.repairer, help="repairer (diffusion), or a baseline: linear, pca."),
+    steps: Optional[int] = typer.Option(None, help="Sampler steps: 50 = DDPM, fewer = DDIM (default: the model's)."),
+    samples: Optional[int] = typer.Option(None, help="Samples averaged; their spread is the uncertainty."),
+    denoise: bool = typer.Option(False, "--denoise", help="Let observed joints move too (noisy input from a pose estimator)."),
+    seed: Optional[int] = typer.Option(None, help="Seed for reproducible samples."),
+):
+    """Fill missing joints (and with --denoise clean noisy ones).
+
+    Writes 'positions' (complete), 'mask' (the observation mask used: False =
+    repaired) and, for the diffusion Repairer, 'uncertainty' (T, J) in mm.
+    """
+    from posefix.io import load, save
+
+    sequence = load(source)
+    stage = _repair_stage(method, model)
+    if method == RepairMethod.repairer:
+        result = stage.repair(sequence.positions, sequence.mask, confidence=sequence.confidence, fps=sequence.fps,
+                              steps=steps, samples=samples, seed=seed, denoise=denoise)
+    else:
+        if stage.skeleton is None and sequence.skeleton is None:
+            raise PosefixInputError("the input has no skeleton")
+        result = stage.repair(sequence.positions, sequence.mask)
+    output = output or _default_output(source, "repaired")
+    extra = {} if result.uncertainty is None else {"uncertainty": result.uncertainty}
+    repaired = sequence.with_positions(result.positions, np.ones_like(sequence.mask))
+    save(output, repaired, source=source, mask=sequence.mask, **extra)
+    console.print(f"wrote {output}: {int((~sequence.mask).sum())} missing joints filled with {method.value}")
+
+
+@app.command()
+def predict(
+    source: Path = typer.Argument(..., help="Observed sequence .npz (the last frames are used)."),
+    predictor: str = typer.Option("zero-velocity", help="zero-velocity, constant-velocity, or MODULE:FACTORY returning a Predictor."),
+    horizon: int = typer.Option(25, help="Future frames to forecast."),
+    repair_first: bool = typer.Option(False, "--repair", help="Repair missing joints with the shipped Repairer first."),
+    model: str = typer.Option("cmu25", "--model", help="Repairer to use with --repair."),
+    output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output .npz (default: SOURCE.forecast.npz)."),
+):
+    """Forecast future frames with any predictor, optionally repairing the observation first.
+
+    Writes 'positions' (the observation the predictor saw), 'mask', and
+    'forecast' (horizon, J, 3) in mm.
+    """
+    from posefix.adapters import load_predictor
+    from posefix.io import load, save
+    from posefix.pipeline import Pipeline
+
+    sequence = load(source)
+    forecaster = load_predictor(predictor, skeleton=sequence.skeleton, fps=sequence.fps)
+    pre = _repair_stage(RepairMethod.repairer, model) if repair_first else None
+    result = Pipeline(pre=pre, predictor=forecaster)(sequence, horizon=horizon)
+    output = output or _default_output(source, "forecast")
+    save(output, sequence.with_positions(result.repaired, np.ones_like(sequence.mask)), source=source,
+         mask=sequence.mask, forecast=result.forecast)
+    timings = ", ".join(f"{k} {v * 1000:.1f} ms" for k, v in result.timings.items())
+    console.print(f"wrote {output}: {horizon} frames from {predictor} ({timings})")
+
+
+@app.command()
+def plot(
+    source: Path = typer.Argument(..., help="A posefix .npz (repaired files mark repaired joints; forecast files add the forecast)."),
+    output: Optional[Path] = typer.Option(None, "-o", "--output", help=".png (strip of frames) or .gif (animation)."),
+    panels: int = typer.Option(8, help="Frames in a .png strip."),
+):
+    """Draw a sequence: observed joints blue, repaired red, forecast orange, refined green."""
+    from posefix.io import load
+    from posefix.plot import plot_sequence
+
+    sequence = load(source)
+    mask = sequence.extras.get("mask", sequence.mask)
+    output = output or source.with_suffix(".png")
+    if output.resolve() == source.resolve():
+        raise PosefixInputError("the output path is the input file; choose another output")
+    plot_sequence(sequence.positions, output, skeleton=sequence.skeleton, mask=mask, fps=sequence.fps,
+                  forecast=sequence.extras.get("forecast"), refined=sequence.extras.get("refined"), panels=panels,
+                  title=source.name)
+    console.print(f"wrote {output}")
+
+
+class Task(str, Enum):
+    repair = "repair"
+    forecast = "forecast"
+    speed = "speed"
+
+
+@app.command()
+def bench(
+    protocol: str = typer.Option("cmu25@25fps", help="Benchmark protocol (see PROTOCOLS.md): cmu25@25fps."),
+    task: Task = typer.Option(Task.repair, help="repair: r-ADE per corruption; forecast: MPJPE per horizon; speed: repair timings."),
+    data: Optional[Path] = typer.Option(None, help="CMU-Mocap folder with test/ (default ../shared/data/cmu_mocap)."),
+    model: str = typer.Option("cmu25", help="Repairer to evaluate beside the baselines ('none' for baselines only)."),
+    samples: int = typer.Option(5, help="Repairer samples: deployable = their mean; the oracle row picks the best."),
+    steps: Optional[int] = typer.Option(None, help="Repairer sampler steps (default: the model's)."),
+    json_path: Optional[Path] = typer.Option(None, "--json", help="Also write every record as JSON here."),
+    quick: bool = typer.Option(False, "--quick", help="Every 5th window only: a smoke test in under a minute."),
+    seed: int = typer.Option(0, help="Seed of the corruptions."),
+):
+    """Run the fixed benchmark and print its tables (baselines beside every method)."""
+    from rich.progress import Progress
+
+    from posefix.baselines import LinearInterpolation, PCACompletion
+    from posefix.bench import report
+    from posefix.bench.protocols import protocol_windows
+    from posefix.bench.records import write_json
+    from posefix.corrupt import PATTERNS
+
+    windows = protocol_windows(protocol, data, task="repair" if task != Task.forecast else "forecast", quick=quick)
+    repairer = None if model == "none" else _repair_stage(RepairMethod.repairer, model)
+    console.print(f"{protocol}: {len(windows.windows)} test windows{' (quick subset)' if quick else ''}")
+    with Progress(console=err_console, transient=True) as progress:
+        if task == Task.repair:
+            from posefix.bench.repair import run_repair_bench
+
+            methods = {"linear-interp": LinearInterpolation(), "pca": PCACompletion()}
+            if repairer is not None:
+                methods["repairer"] = repairer
+            bar = progress.add_task("repair", total=len(PATTERNS) * len(methods))
+            records = run_repair_bench(windows, methods, samples=samples, steps=steps, seed=seed,
+                                       on_progress=lambda: progress.advance(bar))
+            tables = report.repair_tables(records)
+        elif task == Task.forecast:
+            from posefix.adapters import ConstantVelocity, ZeroVelocity
+            from posefix.bench.forecast import run_forecast_bench
+
+            predictors = {"zero-velocity": ZeroVelocity(), "constant-velocity": ConstantVelocity()}
+            repairs = {"linear-interp": LinearInterpolation(), "pca": PCACompletion()}
+            if repairer is not None:
+                repairs["repairer"] = repairer
+            bar = progress.add_task("forecast", total=len(PATTERNS) + 1)
+            records = run_forecast_bench(windows, predictors, repairs, seed=seed, on_progress=lambda: progress.advance(bar))
+            tables = report.forecast_tables(records)
+        else:
+            from posefix.bench.speed import run_speed_bench
+
+            if repairer is None:
+                raise PosefixInputError("--task speed times a Repairer; pass --model")
+            progress.add_task("timing", total=None)
+            records = run_speed_bench(repairer, windows.windows, repeats=3 if quick else 5, with_reference=not quick)
+            tables = report.speed_tables(records)
+    for table in tables:
+        console.print(table)
+    if json_path:
+        write_json(records, json_path)
+        console.print(f"wrote {len(records)} records to {json_path}")
+
+
+@train_app.command("repairer")
+def train_repairer_command(
+    data: Optional[Path] = typer.Option(None, help="CMU-Mocap folder with train/ (default ../shared/data/cmu_mocap)."),
+    out: Path = typer.Option(Path("runs/repairer"), help="Run folder: checkpoint, log, and final/ with the model."),
+    iterations: int = typer.Option(12000, help="Optimiser steps."),
+    batch_size: int = typer.Option(32, help="Windows per step (per process under torchrun)."),
+    lr: float = typer.Option(1e-3, help="Peak learning rate (warm-up, then cosine decay)."),
+    width: int = typer.Option(256, help="Network width."),
+    depth: int = typer.Option(8, help="Residual layers (each temporal then spatial)."),
+    seed: int = typer.Option(0, help="Seed of weights, batches and corruptions."),
+    device: str = typer.Option("cpu", help="cpu or cuda."),
+    resume: bool = typer.Option(False, "--resume", help="Continue from OUT/checkpoint.safetensors."),
+    threads: Optional[int] = typer.Option(None, help="Torch threads (default: torch's choice)."),
+):
+    """Train a Repairer on the train split only (P1 windows, every corruption pattern, mirroring).
+
+    Run data-parallel with `torchrun --nproc-per-node N -m posefix.cli train repairer ...`.
+    """
+    from posefix.train.repairer import TrainConfig, train_repairer
+
+    config = TrainConfig(data=str(data) if data else None, out=str(out), iterations=iterations, batch_size=batch_size,
+                         lr=lr, width=width, depth=depth, seed=seed, device=device, threads=threads)
+    final = train_repairer(config, resume=resume)
+    console.print(f"wrote {final}")
+
+
+@app.command()
+def models():
+    """List the shipped models with the headline numbers of their cards."""
+    from rich.table import Table
+
+    from posefix.hub import available
+
+    table = Table(title="shipped models")
+    for column in ("name", "kind", "skeleton", "fps", "headline"):
+        table.add_column(column)
+    for entry in available():
+        headline = next((line.strip("> ").strip() for line in entry["card"].splitlines() if line.startswith(">")), "")
+        table.add_row(entry["name"], entry["kind"], str(entry["skeleton"]), str(entry["fps"]), headline)
+    console.print(table)
+
+
+@app.command()
+def demo(
+    output: Path = typer.Option(Path("posefix-demo"), "-o", "--output", help="Folder for the demo's files."),
+    pattern: str = typer.Option("leg-arm", help="Corruption applied to the bundled sample."),
+    seed: int = typer.Option(0, help="Seed of the corruption and the samples."),
+):
+    """Corrupt -> repair -> forecast -> picture on a bundled CMU sample, printing the errors."""
+    from posefix.demo import run_demo
+
+    run_demo(output, pattern=pattern, seed=seed, console=console)
+
+
+def main() -> None:
+    try:
+        app()
+    except PosefixError as exc:
+        err_console.print(f"[red]error:[/red] {exc}", highlight=False)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

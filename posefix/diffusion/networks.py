@@ -1,0 +1,137 @@
+"""Denoiser networks: they map a noisy residual and its condition to a velocity (v) estimate.
+
+Inputs, per frame and joint: the noisy value ``x_t`` (3), the first guess
+(3, normalised), the observation mask (1) and the confidence (1).
+
+- ``MixerDenoiser`` (the shipped design): one token per joint holding its whole
+  trajectory. Each residual layer mixes along time within a joint's token
+  (temporal) and then across joints (spatial), both as MLPs, each modulated by
+  the diffusion step. Attention over many short sequences is slow on a CPU;
+  these matrix products are not.
+- ``ReferenceDenoiser``: the seed paper's network (one token per coordinate and
+  frame, residual layers of a temporal then a spatial transformer), kept to
+  time it beside the shipped design.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from pydantic import BaseModel, Field
+from torch import nn
+
+IN_CHANNELS = 8  # x_t (3) + guess (3) + mask (1) + confidence (1)
+STEP_DIM = 128  # size of the diffusion-step embedding that modulates every layer
+
+
+class NetworkConfig(BaseModel):
+    kind: str = Field("mixer", description="'mixer' (shipped) or 'reference' (the paper's network)")
+    frames: int = 50
+    joints: int = 25
+    width: int = 256
+    depth: int = 8
+    heads: int = 8  # reference only
+    expansion: int = 2
+
+
+def step_embedding(t: torch.Tensor, dim: int) -> torch.Tensor:
+    half = dim // 2
+    freqs = torch.exp(-math.log(10000.0) * torch.arange(half, device=t.device) / half)
+    angles = t.float()[:, None] * freqs[None]
+    return torch.cat([angles.sin(), angles.cos()], dim=-1)
+
+
+class _Modulated(nn.Module):
+    """Pre-norm residual branch whose norm output is scaled and shifted by the step embedding."""
+
+    def __init__(self, width: int, branch: nn.Module, step_dim: int):
+        super().__init__()
+        self.norm = nn.LayerNorm(width, elementwise_affine=False)
+        self.film = nn.Linear(step_dim, 2 * width)
+        nn.init.zeros_(self.film.weight)
+        nn.init.zeros_(self.film.bias)
+        self.branch = branch
+
+    def forward(self, x: torch.Tensor, step: torch.Tensor) -> torch.Tensor:
+        scale, shift = self.film(step)[:, None].chunk(2, dim=-1)
+        return x + self.branch(self.norm(x) * (1 + scale) + shift)
+
+
+class _JointMix(nn.Module):
+    """MLP across the joint axis of (B, J, D) tokens."""
+
+    def __init__(self, joints: int, expansion: int):
+        super().__init__()
+        self.mlp = nn.Sequential(nn.Linear(joints, joints * expansion), nn.GELU(), nn.Linear(joints * expansion, joints))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.mlp(x.transpose(1, 2)).transpose(1, 2)
+
+
+class MixerDenoiser(nn.Module):
+    def __init__(self, config: NetworkConfig):
+        super().__init__()
+        self.config = config
+        d, t, j = config.width, config.frames, config.joints
+        self.embed = nn.Linear(t * IN_CHANNELS, d)
+        self.joint_embedding = nn.Parameter(torch.zeros(j, d))
+        self.step_mlp = nn.Sequential(nn.Linear(STEP_DIM, STEP_DIM), nn.SiLU(), nn.Linear(STEP_DIM, STEP_DIM))
+        mlp = lambda: nn.Sequential(nn.Linear(d, d * config.expansion), nn.GELU(), nn.Linear(d * config.expansion, d))  # noqa: E731
+        self.temporal = nn.ModuleList(_Modulated(d, mlp(), STEP_DIM) for _ in range(config.depth))
+        self.spatial = nn.ModuleList(_Modulated(d, _JointMix(j, config.expansion), STEP_DIM) for _ in range(config.depth))
+        self.out_norm = nn.LayerNorm(d)
+        self.out = nn.Linear(d, t * 3)
+        # Zero output: an untrained network predicts v = 0, i.e. it keeps the first guess.
+        nn.init.zeros_(self.out.weight)
+        nn.init.zeros_(self.out.bias)
+
+    def forward(self, inputs: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        """inputs (B, T, J, 8), t (B,) -> v (B, T, J, 3)."""
+        b, frames, joints, _ = inputs.shape
+        tokens = self.embed(inputs.permute(0, 2, 1, 3).reshape(b, joints, frames * IN_CHANNELS)) + self.joint_embedding
+        step = self.step_mlp(step_embedding(t, STEP_DIM))
+        for temporal, spatial in zip(self.temporal, self.spatial):
+            tokens = spatial(temporal(tokens, step), step)
+        out = self.out(self.out_norm(tokens)).reshape(b, joints, frames, 3)
+        return out.permute(0, 2, 1, 3)
+
+
+class ReferenceDenoiser(nn.Module):
+    """The paper's denoiser: tokens per (frame, coordinate), temporal then spatial transformer per layer."""
+
+    def __init__(self, config: NetworkConfig):
+        super().__init__()
+        self.config = config
+        c = config.width
+        self.embed = nn.Linear(3, c)  # per coordinate: x_t, guess, mask
+        self.step_mlp = nn.Sequential(nn.Linear(c, c), nn.SiLU(), nn.Linear(c, c))
+        layer = lambda: nn.TransformerEncoderLayer(c, config.heads, dim_feedforward=c, batch_first=True)  # noqa: E731
+        self.temporal = nn.ModuleList(layer() for _ in range(config.depth))
+        self.spatial = nn.ModuleList(layer() for _ in range(config.depth))
+        self.out = nn.Linear(c, 1)
+
+    def forward(self, inputs: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        b, frames, joints, _ = inputs.shape
+        k = joints * 3
+        per_coord = torch.stack([inputs[..., 0:3], inputs[..., 3:6], inputs[..., 6:7].expand(-1, -1, -1, 3)], dim=-1)
+        x = self.embed(per_coord.reshape(b, frames, k, 3))  # (B, T, K, C)
+        step = self.step_mlp(step_embedding(t, self.config.width))[:, None, None]
+        for temporal, spatial in zip(self.temporal, self.spatial):
+            x = x + step
+            x = temporal(x.permute(0, 2, 1, 3).reshape(b * k, frames, -1)).reshape(b, k, frames, -1).permute(0, 2, 1, 3)
+            x = spatial(x.reshape(b * frames, k, -1)).reshape(b, frames, k, -1)
+        return self.out(x).reshape(b, frames, joints, 3)
+
+
+def build_network(config: NetworkConfig) -> nn.Module:
+    if config.kind == "mixer":
+        return MixerDenoiser(config)
+    if config.kind == "reference":
+        return ReferenceDenoiser(config)
+    raise ValueError(f"unknown network kind {config.kind!r}; choose 'mixer' or 'reference'")
+
+
+def reference_config(frames: int = 50, joints: int = 25) -> NetworkConfig:
+    """The seed paper's network: 12 layers, 64 channels, 8 heads, one token per coordinate."""
+    return NetworkConfig(kind="reference", frames=frames, joints=joints, width=64, depth=12, heads=8)

@@ -1,0 +1,151 @@
+"""Save and load models: safetensors weights + pydantic config + model card; the pretrained registry.
+
+A model folder holds ``model.safetensors``, ``config.json`` (architecture,
+schedule, skeleton, fps, window, normalisation, format version, sha256 of the
+weights) and ``CARD.md``. Loading is strict: a missing, extra or mis-shaped
+tensor, a checksum mismatch or a newer format version is an error.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from importlib import resources
+from pathlib import Path
+
+import torch
+from pydantic import ValidationError
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
+
+from posefix.errors import PosefixWeightsError
+from posefix.io.atomic import atomic_write
+
+WEIGHTS = "model.safetensors"
+CONFIG = "config.json"
+CARD = "CARD.md"
+
+
+def _model_classes():
+    from posefix.models.repairer import FORMAT_VERSION, Repairer, RepairerConfig
+
+    return {"repairer": (Repairer, RepairerConfig)}, FORMAT_VERSION
+
+
+def pretrained_root() -> Path:
+    return Path(str(resources.files("posefix.pretrained")))
+
+
+def available() -> list[dict]:
+    """Shipped models: name, kind, folder and the card's first lines."""
+    out = []
+    for folder in sorted(pretrained_root().iterdir()):
+        if (folder / CONFIG).is_file():
+            config = json.loads((folder / CONFIG).read_text())
+            card = (folder / CARD).read_text() if (folder / CARD).is_file() else ""
+            out.append({"name": folder.name, "kind": config.get("kind", "?"), "path": folder,
+                        "skeleton": config.get("skeleton"), "fps": config.get("fps"), "card": card})
+    return out
+
+
+def resolve(name_or_path: str | os.PathLike, kind: str) -> Path:
+    """A folder from a path, a shipped folder name ("cmu25-repairer") or a skeleton name ("cmu25")."""
+    path = Path(name_or_path)
+    if path.is_dir():
+        return path
+    root = pretrained_root()
+    for candidate in (root / str(name_or_path), root / f"{name_or_path}-{kind}"):
+        if (candidate / CONFIG).is_file():
+            return candidate
+    names = ", ".join(m["name"] for m in available() if m["kind"] == kind) or "none"
+    raise PosefixWeightsError(f"no {kind} called {str(name_or_path)!r}: not a folder, and the shipped {kind}s are: {names}")
+
+
+def sha256_of(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _storage_dtype(tensor: torch.Tensor) -> torch.Tensor:
+    return tensor.half() if tensor.is_floating_point() else tensor
+
+
+def save_pretrained(model, path: str | os.PathLike, card: str | None = None) -> Path:
+    """Write weights, config (with the weights' sha256) and card into ``path``."""
+    path = Path(path)
+    path.mkdir(parents=True, exist_ok=True)
+    # Half precision halves the shipped file; loading casts back to the network's dtype.
+    state = {k: _storage_dtype(v.detach().contiguous().cpu()) for k, v in model.network.state_dict().items()}
+    atomic_write(path / WEIGHTS, lambda tmp: save_file(state, tmp))
+    model.config = model.config.model_copy(update={"weights_sha256": sha256_of(path / WEIGHTS)})
+    atomic_write(path / CONFIG, lambda tmp: Path(tmp).write_text(model.config.model_dump_json(indent=1) + "\n"))
+    if card is not None:
+        atomic_write(path / CARD, lambda tmp: Path(tmp).write_text(card))
+    return path
+
+
+def load_config(folder: Path, expected_kind: str):
+    classes, format_version = _model_classes()
+    config_path = folder / CONFIG
+    if not config_path.is_file():
+        raise PosefixWeightsError(f"{folder}: no {CONFIG}; a model folder holds {WEIGHTS}, {CONFIG} and {CARD}")
+    try:
+        raw = json.loads(config_path.read_text())
+    except json.JSONDecodeError as exc:
+        raise PosefixWeightsError(f"{config_path}: not valid JSON ({exc})") from None
+    version = raw.get("format_version")
+    if not isinstance(version, int) or version > format_version:
+        raise PosefixWeightsError(
+            f"{config_path}: format version {version!r} is newer than this posefix understands ({format_version}); upgrade posefix"
+        )
+    kind = raw.get("kind")
+    if kind != expected_kind:
+        raise PosefixWeightsError(f"{config_path}: this folder holds a {kind!r}, not a {expected_kind!r}")
+    model_class, config_class = classes[kind]
+    try:
+        return model_class, config_class.model_validate(raw)
+    except ValidationError as exc:
+        raise PosefixWeightsError(f"{config_path}: invalid configuration:\n{exc}") from None
+
+
+def load_pretrained(name_or_path: str | os.PathLike, expected_kind: str, verify: bool = True):
+    """Build the model a folder describes and load its weights strictly."""
+    folder = resolve(name_or_path, expected_kind)
+    model_class, config = load_config(folder, expected_kind)
+    weights = folder / WEIGHTS
+    if not weights.is_file():
+        raise PosefixWeightsError(f"{folder}: no {WEIGHTS} (weights load only from safetensors files)")
+    if verify and config.weights_sha256 and sha256_of(weights) != config.weights_sha256:
+        raise PosefixWeightsError(f"{weights}: sha256 does not match config.json; the file is corrupted or was replaced")
+    try:
+        state = load_file(weights)
+    except (SafetensorError, OSError, ValueError) as exc:
+        raise PosefixWeightsError(f"{weights}: not a readable safetensors file ({exc})") from None
+    model = model_class(config)
+    expected = model.network.state_dict()
+    state = {k: v.to(expected[k].dtype) if k in expected else v for k, v in state.items()}
+    try:
+        model.network.load_state_dict(state, strict=True)
+    except RuntimeError as exc:
+        raise PosefixWeightsError(f"{weights}: the tensors do not fit the configured network:\n{exc}") from None
+    model.network.eval()
+    return model
+
+
+def save_state(path: Path, tensors: dict[str, torch.Tensor], meta: dict) -> None:
+    """A training checkpoint: tensors in safetensors, the rest as JSON beside them."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(path, lambda tmp: save_file({k: v.detach().contiguous().cpu() for k, v in tensors.items()}, tmp))
+    atomic_write(path.with_suffix(".json"), lambda tmp: Path(tmp).write_text(json.dumps(meta, indent=1)))
+
+
+def load_state(path: Path) -> tuple[dict[str, torch.Tensor], dict]:
+    try:
+        tensors = load_file(path)
+    except (SafetensorError, OSError) as exc:
+        raise PosefixWeightsError(f"{path}: cannot read checkpoint ({exc})") from None
+    return tensors, json.loads(path.with_suffix(".json").read_text())

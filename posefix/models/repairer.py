@@ -1,0 +1,223 @@
+"""The Repairer: conditional diffusion over observed frames that fills missing joints.
+
+The diffused quantity is the correction to a first guess (linear interpolation
+of the observed joints), in units of ``residual_scale`` mm. The network sees
+the noisy correction, the guess, the mask and the confidence, and predicts v;
+an untrained network returns the guess unchanged. Observed joints are kept
+exactly unless ``denoise=True`` (or a confidence below 1 lets them move).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from pydantic import BaseModel, Field
+
+from posefix.baselines import interpolate_missing
+from posefix.diffusion import CosineSchedule, NetworkConfig, build_network, make_sampler
+from posefix.errors import PosefixInputError
+from posefix.io.resample import resample
+from posefix.stages import RepairResult, RepairStage
+from posefix.validate import check_confidence, check_fps, check_mask, check_positions
+
+FORMAT_VERSION = 1
+
+
+class Normalisation(BaseModel):
+    mean_pose: list[list[float]] = Field(description="(J, 3) mean training pose, mm")
+    position_scale: float = Field(description="std of training positions around the mean pose, mm")
+    residual_scale: float = Field(description="RMS of the correction to the first guess, mm")
+
+
+class RepairerConfig(BaseModel):
+    format_version: int = FORMAT_VERSION
+    kind: str = "repairer"
+    skeleton: str = "cmu25"
+    fps: float = 25.0
+    window: int = 50
+    network: NetworkConfig = NetworkConfig()
+    diffusion_steps: int = 50
+    schedule_offset: float = 0.008
+    max_beta: float = 0.5
+    default_steps: int = 5
+    default_samples: int = 5
+    normalisation: Normalisation
+    weights_sha256: str | None = None
+    training: dict = Field(default_factory=dict, description="how the weights were made")
+
+
+class Repairer(RepairStage):
+    """Fill missing (and optionally clean noisy) joints of an observed sequence.
+
+    >>> repairer = Repairer.from_pretrained("cmu25")
+    >>> result = repairer.repair(positions)          # NaN marks missing joints
+    >>> result.positions, result.uncertainty         # (T, J, 3) mm, (T, J) mm
+    """
+
+    name = "repairer"
+    supports_denoise = True
+
+    def __init__(self, config: RepairerConfig, network: torch.nn.Module | None = None):
+        self.config = config
+        self.skeleton = config.skeleton
+        self.fps = None  # any rate: inputs are resampled to config.fps and back
+        self.network = network if network is not None else build_network(config.network)
+        self.network.eval()
+        self.schedule = CosineSchedule(config.diffusion_steps, config.schedule_offset, config.max_beta)
+        norm = config.normalisation
+        self._mean_pose = torch.tensor(norm.mean_pose, dtype=torch.float32)
+        self._position_scale = float(norm.position_scale)
+        self._residual_scale = float(norm.residual_scale)
+
+    # --- loading and saving live in posefix.hub; these are the conventional names ---
+    @classmethod
+    def from_pretrained(cls, name_or_path: str, **kwargs) -> "Repairer":
+        from posefix.hub import load_pretrained
+
+        return load_pretrained(name_or_path, expected_kind="repairer", **kwargs)
+
+    def save_pretrained(self, path, card: str | None = None):
+        from posefix.hub import save_pretrained
+
+        return save_pretrained(self, path, card=card)
+
+    # --- the network as a clean-correction estimator ---
+    def network_inputs(self, x_t: torch.Tensor, guess: torch.Tensor, mask: torch.Tensor, confidence: torch.Tensor) -> torch.Tensor:
+        guess_n = (guess - self._mean_pose) / self._position_scale
+        return torch.cat([x_t, guess_n, mask[..., None], confidence[..., None]], dim=-1)
+
+    def predict_clean(self, x_t, t, guess, mask, confidence) -> torch.Tensor:
+        v = self.network(self.network_inputs(x_t, guess, mask, confidence), t)
+        a, s = self.schedule.signal_and_noise(t)
+        shape = (-1, 1, 1, 1)
+        return a.view(shape) * x_t - s.view(shape) * v
+
+    @torch.inference_mode()
+    def _sample_windows(self, values, mask, confidence, steps, samples, generator) -> np.ndarray:
+        """values (N, W, J, 3) with NaN, mask (N, W, J) -> samples (S, N, W, J, 3) mm."""
+        guess_np = interpolate_missing(values, mask).astype(np.float32)
+        guess = torch.from_numpy(guess_np).repeat(samples, 1, 1, 1)
+        mask_t = torch.from_numpy(mask.astype(np.float32)).repeat(samples, 1, 1)
+        conf_t = mask_t if confidence is None else torch.from_numpy(confidence * mask).float().repeat(samples, 1, 1)
+        sampler = make_sampler(self.schedule, steps)
+        noise = torch.randn(guess.shape, generator=generator)
+        residual = sampler.sample(lambda x, t: self.predict_clean(x, t, guess, mask_t, conf_t), noise, generator)
+        out = guess + self._residual_scale * residual
+        return out.numpy().reshape((samples,) + values.shape)
+
+    # --- public API ---
+    def repair(
+        self,
+        positions,
+        mask=None,
+        *,
+        confidence=None,
+        fps: float | None = None,
+        steps: int | None = None,
+        samples: int | None = None,
+        seed: int | None = None,
+        denoise: bool = False,
+    ) -> RepairResult:
+        """Repair (T, J, 3) or (B, T, J, 3) positions in mm (numpy or torch).
+
+        Values under a False ``mask`` are ignored and may be NaN; with no mask,
+        NaN marks missing joints. ``fps`` (default: the model's) resamples to the
+        model's rate and back. ``steps`` picks the sampler (the schedule length:
+        DDPM; fewer: DDIM), ``samples`` how many samples are averaged (the
+        uncertainty is their spread). ``denoise`` lets observed joints move;
+        a ``confidence`` in [0, 1] per joint blends observation and model.
+        """
+        values = check_positions(positions, self.skeleton, min_frames=2)
+        observed = check_mask(mask, values)
+        conf = check_confidence(confidence, observed)
+        fps = self.config.fps if fps is None else check_fps(fps)
+        steps = self.config.default_steps if steps is None else int(steps)
+        samples = self.config.default_samples if samples is None else int(samples)
+        if not 1 <= steps <= self.config.diffusion_steps:
+            raise PosefixInputError(f"steps must be between 1 and {self.config.diffusion_steps}, got {steps}")
+        if samples < 1:
+            raise PosefixInputError(f"samples must be at least 1, got {samples}")
+        single = values.ndim == 3
+        if single:
+            values, observed = values[None], observed[None]
+            conf = None if conf is None else conf[None]
+        if not observed.any(axis=(1, 2)).all():
+            raise PosefixInputError("a sequence has every joint missing in every frame; there is nothing to repair from")
+        generator = torch.Generator().manual_seed(seed) if seed is not None else None
+        if fps == self.config.fps and values.shape[1] == self.config.window:
+            # Whole windows at the model's rate: sample them together, in chunks.
+            draws = np.concatenate([
+                self._sample_windows(values[i:i + 128], observed[i:i + 128], None if conf is None else conf[i:i + 128],
+                                     steps, samples, generator)
+                for i in range(0, len(values), 128)
+            ], axis=1)
+        else:
+            draws = np.stack([
+                self._repair_one(values[b], observed[b], None if conf is None else conf[b], fps, steps, samples, generator)
+                for b in range(len(values))
+            ], axis=1)  # (S, B, T, J, 3)
+        repaired = draws.mean(axis=0)
+        keep = np.ones_like(observed, dtype=np.float32) if conf is None else conf
+        if denoise:
+            keep = np.zeros_like(keep)
+        keep = (keep * observed)[..., None]
+        clean_values = np.nan_to_num(values)
+        repaired = keep * clean_values + (1 - keep) * repaired
+        draws = keep * clean_values + (1 - keep) * draws
+        spread = np.sqrt(draws.var(axis=0).sum(axis=-1)) if samples > 1 else np.zeros(observed.shape, np.float32)
+        result = RepairResult(positions=repaired.astype(np.float32), uncertainty=spread.astype(np.float32), samples=draws.astype(np.float32))
+        if single:
+            result = RepairResult(result.positions[0], result.uncertainty[0], result.samples[:, 0])
+        return result
+
+    def repair_batch(self, positions, mask, confidence=None) -> RepairResult:
+        return self.repair(positions, mask, confidence=confidence)
+
+    def _repair_one(self, values, observed, conf, fps, steps, samples, generator) -> np.ndarray:
+        """One sequence (T, J, 3) at ``fps`` -> samples (S, T, J, 3) at ``fps``."""
+        frames = len(values)
+        if fps != self.config.fps:
+            values_m, observed_m = resample(values, fps, self.config.fps, mask=observed)
+            conf_m = None if conf is None else resample(conf[..., None], fps, self.config.fps)[0][..., 0]
+            if len(values_m) < 2 or not observed_m.any():
+                raise PosefixInputError(f"the sequence is too short at {fps} fps to resample to the model's {self.config.fps} fps")
+            draws = self._repair_model_rate(values_m, observed_m, conf_m, steps, samples, generator)
+            flat = draws.transpose(1, 0, 2, 3).reshape(len(values_m), -1)
+            back, _ = resample(flat, self.config.fps, fps)
+            back = _pad_to(back, frames)
+            return back.reshape(frames, samples, -1, 3).transpose(1, 0, 2, 3)
+        return self._repair_model_rate(values, observed, conf, steps, samples, generator)
+
+    def _repair_model_rate(self, values, observed, conf, steps, samples, generator) -> np.ndarray:
+        window = self.config.window
+        frames = len(values)
+        if frames <= window:
+            # Short sequences are padded as missing before their first frame.
+            pad = window - frames
+            v = np.concatenate([np.full((pad,) + values.shape[1:], np.nan, np.float32), values])
+            m = np.concatenate([np.zeros((pad, values.shape[1]), bool), observed])
+            c = None if conf is None else np.concatenate([np.zeros((pad, values.shape[1]), np.float32), conf])
+            return self._sample_windows(v[None], m[None], None if c is None else c[None], steps, samples, generator)[:, 0, pad:]
+        # Long sequences: windows overlapping by half, blended with triangular weights.
+        hop = window // 2
+        starts = list(range(0, frames - window + 1, hop))
+        if starts[-1] != frames - window:
+            starts.append(frames - window)
+        v = np.stack([values[s:s + window] for s in starts])
+        m = np.stack([observed[s:s + window] for s in starts])
+        c = None if conf is None else np.stack([conf[s:s + window] for s in starts])
+        draws = self._sample_windows(v, m, c, steps, samples, generator)
+        ramp = np.minimum(np.arange(1, window + 1), np.arange(window, 0, -1)).astype(np.float32)
+        total = np.zeros((samples, frames) + values.shape[1:], np.float32)
+        weight = np.zeros(frames, np.float32)
+        for i, s in enumerate(starts):
+            total[:, s:s + window] += draws[:, i] * ramp[None, :, None, None]
+            weight[s:s + window] += ramp
+        return total / weight[None, :, None, None]
+
+
+def _pad_to(array: np.ndarray, frames: int) -> np.ndarray:
+    """Trim or edge-pad the time axis to ``frames`` (resampling can lose the last partial frame)."""
+    if len(array) >= frames:
+        return array[:frames]
+    return np.concatenate([array, np.repeat(array[-1:], frames - len(array), axis=0)])

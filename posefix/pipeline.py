@@ -1,0 +1,132 @@
+"""``Pipeline(pre=..., predictor=..., post=...)``: repair, forecast, refine, each stage optional."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from posefix.errors import PosefixInputError
+from posefix.sequence import Sequence
+from posefix.stages import Predictor, RefineStage, RepairStage
+from posefix.validate import check_confidence, check_fps, check_mask, check_positions
+
+
+@dataclass
+class PipelineResult:
+    """Arrays keep the batch layout of the input: (T, J, 3) in, (T, J, 3) out."""
+
+    repaired: np.ndarray  # observed frames after the repair stage (the input if there is none)
+    mask: np.ndarray  # the observation mask that was used
+    forecast: np.ndarray | None  # the predictor's raw forecast
+    refined: np.ndarray | None  # the refine stage's output
+    uncertainty: np.ndarray | None = None  # per repaired joint, mm, when the repair stage gives one
+    timings: dict[str, float] = field(default_factory=dict)  # seconds per stage
+
+    @property
+    def final(self) -> np.ndarray | None:
+        """The best forecast available: refined if there is a refine stage, else raw."""
+        return self.refined if self.refined is not None else self.forecast
+
+
+class Pipeline:
+    """Join a repair stage, any ``Predictor`` and a refine stage.
+
+    >>> pipe = Pipeline(pre=LinearInterpolation(), predictor=ZeroVelocity("cmu25"))
+    >>> out = pipe(positions, horizon=25)     # NaN marks missing joints
+    >>> out.repaired, out.forecast, out.timings
+    """
+
+    def __init__(self, pre: RepairStage | None = None, predictor: Predictor | None = None, post: RefineStage | None = None):
+        if pre is not None and not isinstance(pre, RepairStage):
+            raise PosefixInputError(f"pre must be a repair stage (e.g. Repairer or LinearInterpolation), got {type(pre).__name__}")
+        if predictor is not None and not isinstance(predictor, Predictor):
+            raise PosefixInputError(
+                f"predictor must honour the Predictor protocol (skeleton, fps, observed_frames, predict), got {type(predictor).__name__}; "
+                "wrap a plain function with posefix.adapters.CallablePredictor"
+            )
+        if post is not None and not isinstance(post, RefineStage):
+            raise PosefixInputError(f"post must be a refine stage, got {type(post).__name__}")
+        if post is not None and predictor is None:
+            raise PosefixInputError("a refine stage needs a predictor whose forecast it refines")
+        if pre is None and predictor is None:
+            raise PosefixInputError("a Pipeline needs at least a repair stage or a predictor")
+        self.pre, self.predictor, self.post = pre, predictor, post
+        skeletons = {s.skeleton for s in (pre, predictor, post) if s is not None and getattr(s, "skeleton", None)}
+        if len(skeletons) > 1:
+            raise PosefixInputError(f"the stages disagree on the skeleton: {', '.join(sorted(skeletons))}")
+        self.skeleton = skeletons.pop() if skeletons else None
+
+    def __call__(self, positions, mask=None, *, horizon: int = 25, fps: float | None = None, confidence=None) -> PipelineResult:
+        """Run the stages on (T, J, 3) or (B, T, J, 3) mm positions, or a ``Sequence``."""
+        if isinstance(positions, Sequence):
+            mask = positions.mask if mask is None else mask
+            confidence = positions.confidence if confidence is None else confidence
+            fps = positions.fps if fps is None else fps
+            if self.skeleton and positions.skeleton != self.skeleton:
+                raise PosefixInputError(f"the sequence is on skeleton {positions.skeleton!r}, the pipeline on {self.skeleton!r}")
+            positions = positions.positions
+        values = check_positions(positions, self.skeleton, min_frames=2)
+        observed = check_mask(mask, values)
+        conf = check_confidence(confidence, observed)
+        self._check_rate_and_length(values, fps, horizon)
+        single = values.ndim == 3
+        if single:
+            values, observed = values[None], observed[None]
+            conf = None if conf is None else conf[None]
+        timings: dict[str, float] = {}
+        uncertainty = None
+        if self.pre is not None:
+            start = time.perf_counter()
+            result = self.pre.repair_batch(values, observed, conf)
+            timings["pre"] = time.perf_counter() - start
+            repaired, uncertainty = result.positions, result.uncertainty
+        else:
+            if not observed.all():
+                raise PosefixInputError(
+                    f"{int((~observed).sum())} joints are missing and the pipeline has no repair stage; "
+                    "add pre=Repairer.from_pretrained(...) or pre=LinearInterpolation()"
+                )
+            repaired = values
+        forecast = refined = None
+        if self.predictor is not None:
+            start = time.perf_counter()
+            context = torch.from_numpy(np.ascontiguousarray(repaired[:, -self.predictor.observed_frames:], dtype=np.float32))
+            out = self.predictor.predict(context, horizon)
+            forecast = _check_forecast(out, repaired, horizon, self.predictor)
+            timings["predictor"] = time.perf_counter() - start
+            if self.post is not None:
+                start = time.perf_counter()
+                refined = np.asarray(self.post.refine_batch(repaired, forecast), dtype=np.float32)
+                timings["post"] = time.perf_counter() - start
+        unbatch = (lambda a: None if a is None else a[0]) if single else (lambda a: a)
+        return PipelineResult(
+            repaired=unbatch(repaired), mask=unbatch(observed), forecast=unbatch(forecast), refined=unbatch(refined),
+            uncertainty=unbatch(uncertainty), timings=timings,
+        )
+
+    def _check_rate_and_length(self, values: np.ndarray, fps: float | None, horizon: int) -> None:
+        if self.predictor is None:
+            return
+        if int(horizon) < 1:
+            raise PosefixInputError(f"horizon must be at least 1 frame, got {horizon}")
+        if fps is not None and abs(check_fps(fps) - float(self.predictor.fps)) > 1e-6:
+            raise PosefixInputError(
+                f"the input is at {fps} fps but the predictor expects {self.predictor.fps} fps; "
+                f"resample it first (posefix.io.resample)"
+            )
+        needed = int(self.predictor.observed_frames)
+        if values.shape[-3] < needed:
+            raise PosefixInputError(f"the predictor reads the last {needed} observed frames; the input has only {values.shape[-3]}")
+
+
+def _check_forecast(out, repaired: np.ndarray, horizon: int, predictor) -> np.ndarray:
+    array = out.detach().cpu().numpy() if torch.is_tensor(out) else np.asarray(out)
+    expected = (repaired.shape[0], horizon) + repaired.shape[2:]
+    if array.shape != expected:
+        raise PosefixInputError(f"{type(predictor).__name__}.predict returned shape {array.shape}, expected {expected}")
+    if not np.isfinite(array).all():
+        raise PosefixInputError(f"{type(predictor).__name__}.predict returned NaN or Inf")
+    return array.astype(np.float32)

@@ -1,0 +1,1 @@
+"""Training: windows from the train split and the training loops."""

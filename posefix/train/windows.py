@@ -1,0 +1,73 @@
+"""Training windows from the CMU train split, with augmentation and corruptions drawn per window."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from posefix import skeletons
+from posefix.baselines import interpolate_missing
+from posefix.corrupt import corrupt
+from posefix.io.dataset import load_split, windows
+
+# What training draws from: every benchmark pattern, with the random ones at varied rates.
+TRAIN_PATTERNS = (
+    "random-joints", "random-joints", "leg-arm", "structured-leg", "missing-frames",
+    "gauss-25", "gauss-50", "estimator",
+)
+
+
+def training_windows(root, *, length: int = 50, stride: int = 2, phases=(0.0, 0.2, 0.4, 0.6, 0.8),
+                     fps: float = 25.0, skeleton: str = "cmu25") -> np.ndarray:
+    """Windows from the train split resampled at several phase offsets: (N, length, J, 3) mm."""
+    out = []
+    for phase in phases:
+        sequences = [seq for _, seq in load_split(root, "train", fps=fps, skeleton=skeleton, phase=phase)]
+        out.append(windows(sequences, length, stride))
+    return np.concatenate(out)
+
+
+def augment(batch: np.ndarray, rng: np.random.Generator, skeleton: str, mirror: bool = True, max_rotation_deg: float = 0.0) -> np.ndarray:
+    """Left/right mirroring (x negated, sides swapped) and rotation about the vertical axis."""
+    out = batch.copy()
+    if mirror:
+        flip = rng.random(len(out)) < 0.5
+        perm = skeletons.get(skeleton).mirror_permutation()
+        mirrored = out[flip][:, :, perm]
+        mirrored[..., 0] *= -1
+        out[flip] = mirrored
+    if max_rotation_deg > 0:
+        angle = np.deg2rad(rng.uniform(-max_rotation_deg, max_rotation_deg, len(out)))
+        c, s = np.cos(angle)[:, None, None], np.sin(angle)[:, None, None]
+        x, z = out[..., 0].copy(), out[..., 2].copy()
+        out[..., 0], out[..., 2] = c * x + s * z, -s * x + c * z
+    return out
+
+
+def draw_corruption(clean: np.ndarray, rng: np.random.Generator, skeleton: str):
+    pattern = TRAIN_PATTERNS[rng.integers(len(TRAIN_PATTERNS))]
+    if pattern == "random-joints":
+        pattern = f"random-joints-{rng.uniform(0.05, 0.7):.3f}"
+    return corrupt(clean, pattern, rng, skeleton)
+
+
+@dataclass
+class RepairBatch:
+    clean: np.ndarray  # (B, T, J, 3)
+    observed: np.ndarray  # (B, T, J, 3), NaN where missing
+    mask: np.ndarray  # (B, T, J)
+    guess: np.ndarray  # (B, T, J, 3) linear interpolation of the observed
+
+
+def repair_batch(clean: np.ndarray, rng: np.random.Generator, skeleton: str) -> RepairBatch:
+    corrupted = [draw_corruption(window, rng, skeleton) for window in clean]
+    observed = np.stack([c.positions for c in corrupted])
+    mask = np.stack([c.mask for c in corrupted])
+    # A window with nothing observed teaches nothing; observe one frame of it.
+    empty = ~mask.any(axis=(1, 2))
+    if empty.any():
+        mask[empty, 0] = True
+        observed[empty, 0] = clean[empty, 0]
+    guess = interpolate_missing(observed, mask).astype(np.float32)
+    return RepairBatch(clean=clean, observed=observed, mask=mask, guess=guess)

@@ -1,0 +1,1 @@
+"""Shipped model folders (weights, config, card); see posefix.hub."""

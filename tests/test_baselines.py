@@ -1,0 +1,37 @@
+import numpy as np
+import pytest
+
+from posefix.baselines import LinearInterpolation, PCACompletion, interpolate_missing
+from posefix.errors import PosefixInputError
+
+
+def test_linear_interpolation_is_exact_on_linear_motion_and_holds_edges():
+    t = np.arange(10, dtype=float)
+    positions = np.stack([t, 2 * t, 3 * t], -1)[:, None].repeat(2, 1)
+    mask = np.ones((10, 2), bool)
+    mask[[0, 1, 4, 5, 9], 0] = False
+    filled = interpolate_missing(np.where(mask[..., None], positions, np.nan), mask)
+    np.testing.assert_allclose(filled[2:9, 0], positions[2:9, 0])
+    np.testing.assert_allclose(filled[[0, 1], 0], positions[[2, 2], 0])  # start held
+    np.testing.assert_allclose(filled[9, 0], positions[8, 0])  # end held
+
+
+def test_joint_never_seen_gets_a_finite_guess_and_nothing_seen_is_an_error():
+    positions = np.ones((5, 3, 3))
+    mask = np.ones((5, 3), bool)
+    mask[:, 1] = False
+    assert np.isfinite(interpolate_missing(positions, mask)).all()
+    with pytest.raises(PosefixInputError, match="nothing to repair"):
+        interpolate_missing(positions, np.zeros((5, 3), bool))
+
+
+def test_pca_completion_recovers_low_rank_motion(walking):
+    rng = np.random.default_rng(0)
+    clean = walking.positions[:50]
+    mask = rng.random(clean.shape[:2]) > 0.3
+    corrupted = np.where(mask[..., None], clean, np.nan)
+    pca = PCACompletion().repair(corrupted, mask).positions
+    linear = LinearInterpolation().repair(corrupted, mask).positions
+    err = lambda x: np.linalg.norm(x - clean, axis=-1)[~mask].mean()  # noqa: E731
+    assert err(pca) < err(linear)
+    np.testing.assert_array_equal(pca[mask], clean[mask])  # observed joints kept exactly
