@@ -45,6 +45,23 @@ def interpolate_missing(positions: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return out.reshape(positions.shape)
 
 
+def interpolation_span(mask: np.ndarray) -> np.ndarray:
+    """For each (frame, joint), the length in frames of the gap that linear interpolation bridges there:
+    0 where observed, (next - previous observation) inside a gap, twice the distance to the one
+    observation at an edge, and the window length for a joint never observed."""
+    seen = np.asarray(mask, dtype=bool)
+    frames = seen.shape[-2]
+    index = np.arange(frames).reshape((1,) * (seen.ndim - 2) + (frames, 1))
+    far = 10 * frames
+    before = np.maximum.accumulate(np.where(seen, index, -far), axis=-2)
+    after = np.flip(np.minimum.accumulate(np.flip(np.where(seen, index, far), axis=-2), axis=-2), axis=-2)
+    has_before, has_after = before > -far, after < far
+    span = np.where(has_before & has_after, after - before,
+                    np.where(has_before, 2 * (index - before), 2 * (after - index)))
+    span = np.where(has_before | has_after, span, frames)
+    return np.where(seen, 0, np.minimum(span, frames))
+
+
 def _fill_unseen_joints(out: np.ndarray, never: np.ndarray, seen: np.ndarray) -> np.ndarray:
     # A joint missing in the whole sequence sits at the mean of the joints seen in each
     # frame (frames with nothing seen hold the nearest frame that has something).

@@ -27,8 +27,9 @@ app = typer.Typer(
 )
 train_app = typer.Typer(help="Train the models posefix ships, on the CMU-Mocap train split.", no_args_is_help=True)
 app.add_typer(train_app, name="train")
-console = Console()
-err_console = Console(stderr=True)
+# Wide tables when the output is a file or a pipe (rich would cut them to 80 columns).
+console = Console(width=None if sys.stdout.isatty() else 200)
+err_console = Console(stderr=True, soft_wrap=True)
 
 
 def _default_output(source: Path, tag: str) -> Path:
@@ -105,8 +106,8 @@ def repair(
 ):
     """Fill missing joints (and with --denoise clean noisy ones).
 
-    Writes 'positions' (complete), 'mask' (the observation mask used: False =
-    repaired) and, for the diffusion Repairer, 'uncertainty' (T, J) in mm.
+    Writes 'positions' (complete), 'observed_mask' (the observation mask used:
+    False = repaired) and, for the diffusion Repairer, 'uncertainty' (T, J) in mm.
     """
     from posefix.io import load, save
 
@@ -122,7 +123,7 @@ def repair(
     output = output or _default_output(source, "repaired")
     extra = {} if result.uncertainty is None else {"uncertainty": result.uncertainty}
     repaired = sequence.with_positions(result.positions, np.ones_like(sequence.mask))
-    save(output, repaired, source=source, mask=sequence.mask, **extra)
+    save(output, repaired, source=source, observed_mask=sequence.mask, **extra)
     console.print(f"wrote {output}: {int((~sequence.mask).sum())} missing joints filled with {method.value}")
 
 
@@ -137,8 +138,8 @@ def predict(
 ):
     """Forecast future frames with any predictor, optionally repairing the observation first.
 
-    Writes 'positions' (the observation the predictor saw), 'mask', and
-    'forecast' (horizon, J, 3) in mm.
+    Writes 'positions' (the observation the predictor saw), 'observed_mask'
+    and 'forecast' (horizon, J, 3) in mm.
     """
     from posefix.adapters import load_predictor
     from posefix.io import load, save
@@ -150,7 +151,7 @@ def predict(
     result = Pipeline(pre=pre, predictor=forecaster)(sequence, horizon=horizon)
     output = output or _default_output(source, "forecast")
     save(output, sequence.with_positions(result.repaired, np.ones_like(sequence.mask)), source=source,
-         mask=sequence.mask, forecast=result.forecast)
+         observed_mask=sequence.mask, forecast=result.forecast)
     timings = ", ".join(f"{k} {v * 1000:.1f} ms" for k, v in result.timings.items())
     console.print(f"wrote {output}: {horizon} frames from {predictor} ({timings})")
 
@@ -166,7 +167,7 @@ def plot(
     from posefix.plot import plot_sequence
 
     sequence = load(source)
-    mask = sequence.extras.get("mask", sequence.mask)
+    mask = sequence.extras.get("observed_mask", sequence.mask)
     output = output or source.with_suffix(".png")
     if output.resolve() == source.resolve():
         raise PosefixInputError("the output path is the input file; choose another output")
@@ -256,6 +257,10 @@ def train_repairer_command(
     device: str = typer.Option("cpu", help="cpu or cuda."),
     resume: bool = typer.Option(False, "--resume", help="Continue from OUT/checkpoint.safetensors."),
     threads: Optional[int] = typer.Option(None, help="Torch threads (default: torch's choice)."),
+    network: str = typer.Option("mixer", help="Denoiser design: mixer (joint tokens) or frames (frame tokens, attention)."),
+    stride: int = typer.Option(2, help="Frames between training windows."),
+    phase: list[float] = typer.Option([0.0, 0.2, 0.4, 0.6, 0.8], help="Resampling phase offsets (augmentation); repeat the option."),
+    checkpoint_every: int = typer.Option(500, help="Steps between checkpoints."),
 ):
     """Train a Repairer on the train split only (P1 windows, every corruption pattern, mirroring).
 
@@ -264,7 +269,8 @@ def train_repairer_command(
     from posefix.train.repairer import TrainConfig, train_repairer
 
     config = TrainConfig(data=str(data) if data else None, out=str(out), iterations=iterations, batch_size=batch_size,
-                         lr=lr, width=width, depth=depth, seed=seed, device=device, threads=threads)
+                         lr=lr, width=width, depth=depth, seed=seed, device=device, threads=threads, network=network,
+                         stride=stride, phases=phase, checkpoint_every=checkpoint_every)
     final = train_repairer(config, resume=resume)
     console.print(f"wrote {final}")
 

@@ -72,7 +72,7 @@ def run_demo(output: Path, *, pattern: str = "leg-arm", seed: int = 0, console: 
     best = "repairer" if ("repairer", "zero-velocity") in results else "pca"
     out = results[(best, "zero-velocity")]
     repaired = sequence.with_positions(out.repaired, np.ones_like(corrupted.mask))
-    save(output / "repaired.npz", repaired, mask=corrupted.mask, forecast=out.forecast)
+    save(output / "repaired.npz", repaired, observed_mask=corrupted.mask, forecast=out.forecast)
     picture = plot_sequence(out.repaired, output / "demo.png", skeleton=sequence.skeleton, mask=corrupted.mask,
                             forecast=out.forecast, fps=sequence.fps, title=f"{pattern}, repaired by {best}, zero-velocity forecast")
     console.print(f"wrote {output / 'repaired.npz'} and {picture} (blue observed, red repaired, orange forecast)")

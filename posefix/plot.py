@@ -100,6 +100,6 @@ def plot_sequence(
             ax.set_title(f"{title + ': ' if title else ''}{role}  t = {(index - len(positions) + 1) / fps:+.2f} s", fontsize=8)
 
         animation = FuncAnimation(fig, update, frames=len(frames))
-        atomic_write(out, lambda tmp: animation.save(tmp, writer=PillowWriter(fps=min(fps, 25)), savefig_kwargs={"format": "gif"}))
+        atomic_write(out, lambda tmp: animation.save(tmp, writer=PillowWriter(fps=min(fps, 25))))
     plt.close(fig)
     return out

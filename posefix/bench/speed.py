@@ -1,4 +1,5 @@
-"""Repair speed: ms per window at batch 1 and windows per second at batch 64, per sampler and step count.
+"""Repair speed and accuracy per sampler setting: ms per window at batch 1, windows per second at
+batch 64, and r-ADE on every window at random-joints-0.4 (steps versus error versus time).
 
 The paper's network (``reference``) is timed in the same run, so the ratio is measured, not remembered.
 """
@@ -13,6 +14,7 @@ import torch
 from posefix.bench.records import Record
 from posefix.bench.repair import corrupt_windows
 from posefix.diffusion import reference_config
+from posefix.metrics import r_ade
 from posefix.models.repairer import Repairer
 
 DEFAULT_SETTINGS = ((1, 1), (2, 1), (5, 1), (5, 5), (10, 5), (50, 1))  # (steps, samples); 50 steps = DDPM
@@ -30,13 +32,18 @@ def _time(fn, repeats: int) -> float:
 
 def run_speed_bench(repairer: Repairer, clean: np.ndarray, *, settings=DEFAULT_SETTINGS, repeats: int = 5,
                     with_reference: bool = True, threads: int = 2) -> list[Record]:
-    """Times on corrupted (random-joints-0.4) windows of ``clean`` (N >= 64, T = window)."""
+    """Times on corrupted (random-joints-0.4) windows of ``clean`` (T = window), errors on all of them."""
     torch.set_num_threads(threads)
-    observed, mask = corrupt_windows(clean[:64], "random-joints-0.4", repairer.skeleton)
+    all_observed, all_mask = corrupt_windows(clean, "random-joints-0.4", repairer.skeleton)
+    observed, mask = all_observed[:64], all_mask[:64]
     records = []
     common = dict(corruption="random-joints-0.4", task="speed", n_windows=1)
     for steps, samples in settings:
         label = f"{'ddpm' if steps == repairer.config.diffusion_steps else 'ddim'} {steps} steps x {samples} samples"
+        start = time.perf_counter()
+        repaired = repairer.repair(all_observed, all_mask, steps=steps, samples=samples, seed=0).positions
+        records.append(Record(label, metric="r-ADE (mm)", value=r_ade(repaired, clean, ~all_mask),
+                              seconds=time.perf_counter() - start, **{**common, "n_windows": len(clean)}))
         one = _time(lambda: repairer.repair(observed[0], mask[0], steps=steps, samples=samples, seed=0), repeats)
         records.append(Record(label, metric="ms/window @ batch 1", value=one * 1000, seconds=one, **common))
         many = _time(lambda: repairer.repair(observed, mask, steps=steps, samples=samples, seed=0), max(1, repeats // 2))

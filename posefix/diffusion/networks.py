@@ -97,6 +97,44 @@ class MixerDenoiser(nn.Module):
         return out.permute(0, 2, 1, 3)
 
 
+class _TemporalAttention(nn.Module):
+    """Self-attention across the frame tokens of (B, T, D)."""
+
+    def __init__(self, width: int, heads: int):
+        super().__init__()
+        self.attention = nn.MultiheadAttention(width, heads, batch_first=True)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.attention(x, x, x, need_weights=False)[0]
+
+
+class FrameDenoiser(nn.Module):
+    """One token per frame holding every joint: temporal attention, then an MLP across joints."""
+
+    def __init__(self, config: NetworkConfig):
+        super().__init__()
+        self.config = config
+        d, t, j = config.width, config.frames, config.joints
+        self.embed = nn.Linear(j * IN_CHANNELS, d)
+        self.frame_embedding = nn.Parameter(torch.randn(t, d) * 0.02)
+        self.step_mlp = nn.Sequential(nn.Linear(STEP_DIM, STEP_DIM), nn.SiLU(), nn.Linear(STEP_DIM, STEP_DIM))
+        mlp = lambda: nn.Sequential(nn.Linear(d, d * config.expansion), nn.GELU(), nn.Linear(d * config.expansion, d))  # noqa: E731
+        self.temporal = nn.ModuleList(_Modulated(d, _TemporalAttention(d, config.heads), STEP_DIM) for _ in range(config.depth))
+        self.spatial = nn.ModuleList(_Modulated(d, mlp(), STEP_DIM) for _ in range(config.depth))
+        self.out_norm = nn.LayerNorm(d)
+        self.out = nn.Linear(d, j * 3)
+        nn.init.zeros_(self.out.weight)
+        nn.init.zeros_(self.out.bias)
+
+    def forward(self, inputs: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        b, frames, joints, _ = inputs.shape
+        tokens = self.embed(inputs.reshape(b, frames, joints * IN_CHANNELS)) + self.frame_embedding
+        step = self.step_mlp(step_embedding(t, STEP_DIM))
+        for temporal, spatial in zip(self.temporal, self.spatial):
+            tokens = spatial(temporal(tokens, step), step)
+        return self.out(self.out_norm(tokens)).reshape(b, frames, joints, 3)
+
+
 class ReferenceDenoiser(nn.Module):
     """The paper's denoiser: tokens per (frame, coordinate), temporal then spatial transformer per layer."""
 
@@ -127,6 +165,8 @@ class ReferenceDenoiser(nn.Module):
 def build_network(config: NetworkConfig) -> nn.Module:
     if config.kind == "mixer":
         return MixerDenoiser(config)
+    if config.kind == "frames":
+        return FrameDenoiser(config)
     if config.kind == "reference":
         return ReferenceDenoiser(config)
     raise ValueError(f"unknown network kind {config.kind!r}; choose 'mixer' or 'reference'")

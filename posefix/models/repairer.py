@@ -13,7 +13,7 @@ import numpy as np
 import torch
 from pydantic import BaseModel, Field
 
-from posefix.baselines import interpolate_missing
+from posefix.baselines import interpolation_span, interpolate_missing
 from posefix.diffusion import CosineSchedule, NetworkConfig, build_network, make_sampler
 from posefix.errors import PosefixInputError
 from posefix.io.resample import resample
@@ -21,12 +21,16 @@ from posefix.stages import RepairResult, RepairStage
 from posefix.validate import check_confidence, check_fps, check_mask, check_positions
 
 FORMAT_VERSION = 1
+# The confidence the network is trained to read as "observed but noisy" (1 means exact).
+NOISY_CONFIDENCE = 0.5
 
 
 class Normalisation(BaseModel):
     mean_pose: list[list[float]] = Field(description="(J, 3) mean training pose, mm")
     position_scale: float = Field(description="std of training positions around the mean pose, mm")
-    residual_scale: float = Field(description="RMS of the correction to the first guess, mm")
+    residual_scale_by_span: list[float] = Field(
+        description="RMS (mm, per coordinate) of the correction to the first guess, indexed by the span of "
+        "the gap interpolation bridges (posefix.baselines.interpolation_span); index 0 is the observation noise")
 
 
 class RepairerConfig(BaseModel):
@@ -67,7 +71,7 @@ class Repairer(RepairStage):
         norm = config.normalisation
         self._mean_pose = torch.tensor(norm.mean_pose, dtype=torch.float32)
         self._position_scale = float(norm.position_scale)
-        self._residual_scale = float(norm.residual_scale)
+        self._residual_scale = np.asarray(norm.residual_scale_by_span, dtype=np.float32)
 
     # --- loading and saving live in posefix.hub; these are the conventional names ---
     @classmethod
@@ -82,6 +86,19 @@ class Repairer(RepairStage):
         return save_pretrained(self, path, card=card)
 
     # --- the network as a clean-correction estimator ---
+    def residual_scale(self, mask: np.ndarray, confidence: np.ndarray) -> torch.Tensor:
+        """(B, T, J, 1) mm: the expected size of the correction at each entry, from the input alone.
+
+        Dividing by it gives every entry a unit-sized target, so small corrections count as much
+        as large ones. In a window with noisy observations (confidence below 1) nothing is
+        expected to be more exact than the observation noise.
+        """
+        span = np.minimum(interpolation_span(mask), len(self._residual_scale) - 1)
+        scale = self._residual_scale[span]
+        noisy = ((confidence < 1) & mask).any(axis=(-2, -1))
+        scale = np.where(noisy[:, None, None], np.maximum(scale, self._residual_scale[0]), scale)
+        return torch.from_numpy(scale.astype(np.float32))[..., None]
+
     def network_inputs(self, x_t: torch.Tensor, guess: torch.Tensor, mask: torch.Tensor, confidence: torch.Tensor) -> torch.Tensor:
         guess_n = (guess - self._mean_pose) / self._position_scale
         return torch.cat([x_t, guess_n, mask[..., None], confidence[..., None]], dim=-1)
@@ -97,12 +114,13 @@ class Repairer(RepairStage):
         """values (N, W, J, 3) with NaN, mask (N, W, J) -> samples (S, N, W, J, 3) mm."""
         guess_np = interpolate_missing(values, mask).astype(np.float32)
         guess = torch.from_numpy(guess_np).repeat(samples, 1, 1, 1)
+        scale = self.residual_scale(mask, confidence).repeat(samples, 1, 1, 1)
         mask_t = torch.from_numpy(mask.astype(np.float32)).repeat(samples, 1, 1)
-        conf_t = mask_t if confidence is None else torch.from_numpy(confidence * mask).float().repeat(samples, 1, 1)
+        conf_t = torch.from_numpy((confidence * mask).astype(np.float32)).repeat(samples, 1, 1)
         sampler = make_sampler(self.schedule, steps)
         noise = torch.randn(guess.shape, generator=generator)
         residual = sampler.sample(lambda x, t: self.predict_clean(x, t, guess, mask_t, conf_t), noise, generator)
-        out = guess + self._residual_scale * residual
+        out = guess + scale * residual
         return out.numpy().reshape((samples,) + values.shape)
 
     # --- public API ---
@@ -144,16 +162,17 @@ class Repairer(RepairStage):
         if not observed.any(axis=(1, 2)).all():
             raise PosefixInputError("a sequence has every joint missing in every frame; there is nothing to repair from")
         generator = torch.Generator().manual_seed(seed) if seed is not None else None
+        # What the network is told about the observed joints: exact (1) or noisy (below 1).
+        trust = conf if conf is not None else np.full(observed.shape, NOISY_CONFIDENCE if denoise else 1.0, np.float32)
         if fps == self.config.fps and values.shape[1] == self.config.window:
             # Whole windows at the model's rate: sample them together, in chunks.
             draws = np.concatenate([
-                self._sample_windows(values[i:i + 128], observed[i:i + 128], None if conf is None else conf[i:i + 128],
-                                     steps, samples, generator)
+                self._sample_windows(values[i:i + 128], observed[i:i + 128], trust[i:i + 128], steps, samples, generator)
                 for i in range(0, len(values), 128)
             ], axis=1)
         else:
             draws = np.stack([
-                self._repair_one(values[b], observed[b], None if conf is None else conf[b], fps, steps, samples, generator)
+                self._repair_one(values[b], observed[b], trust[b], fps, steps, samples, generator)
                 for b in range(len(values))
             ], axis=1)  # (S, B, T, J, 3)
         repaired = draws.mean(axis=0)
@@ -165,6 +184,7 @@ class Repairer(RepairStage):
         repaired = keep * clean_values + (1 - keep) * repaired
         draws = keep * clean_values + (1 - keep) * draws
         spread = np.sqrt(draws.var(axis=0).sum(axis=-1)) if samples > 1 else np.zeros(observed.shape, np.float32)
+        spread = np.where(keep[..., 0] >= 1, 0.0, spread)  # joints kept exactly have no spread (not rounding noise)
         result = RepairResult(positions=repaired.astype(np.float32), uncertainty=spread.astype(np.float32), samples=draws.astype(np.float32))
         if single:
             result = RepairResult(result.positions[0], result.uncertainty[0], result.samples[:, 0])
@@ -178,7 +198,7 @@ class Repairer(RepairStage):
         frames = len(values)
         if fps != self.config.fps:
             values_m, observed_m = resample(values, fps, self.config.fps, mask=observed)
-            conf_m = None if conf is None else resample(conf[..., None], fps, self.config.fps)[0][..., 0]
+            conf_m = resample(conf[..., None], fps, self.config.fps)[0][..., 0]
             if len(values_m) < 2 or not observed_m.any():
                 raise PosefixInputError(f"the sequence is too short at {fps} fps to resample to the model's {self.config.fps} fps")
             draws = self._repair_model_rate(values_m, observed_m, conf_m, steps, samples, generator)
@@ -196,8 +216,8 @@ class Repairer(RepairStage):
             pad = window - frames
             v = np.concatenate([np.full((pad,) + values.shape[1:], np.nan, np.float32), values])
             m = np.concatenate([np.zeros((pad, values.shape[1]), bool), observed])
-            c = None if conf is None else np.concatenate([np.zeros((pad, values.shape[1]), np.float32), conf])
-            return self._sample_windows(v[None], m[None], None if c is None else c[None], steps, samples, generator)[:, 0, pad:]
+            c = np.concatenate([np.zeros((pad, values.shape[1]), np.float32), conf])
+            return self._sample_windows(v[None], m[None], c[None], steps, samples, generator)[:, 0, pad:]
         # Long sequences: windows overlapping by half, blended with triangular weights.
         hop = window // 2
         starts = list(range(0, frames - window + 1, hop))
@@ -205,7 +225,7 @@ class Repairer(RepairStage):
             starts.append(frames - window)
         v = np.stack([values[s:s + window] for s in starts])
         m = np.stack([observed[s:s + window] for s in starts])
-        c = None if conf is None else np.stack([conf[s:s + window] for s in starts])
+        c = np.stack([conf[s:s + window] for s in starts])
         draws = self._sample_windows(v, m, c, steps, samples, generator)
         ramp = np.minimum(np.arange(1, window + 1), np.arange(window, 0, -1)).astype(np.float32)
         total = np.zeros((samples, frames) + values.shape[1:], np.float32)

@@ -22,6 +22,7 @@ from pydantic import BaseModel, Field
 from posefix.diffusion import CosineSchedule, NetworkConfig, build_network
 from posefix.hub import load_state, save_state
 from posefix.io.dataset import find_data_root
+from posefix.baselines import interpolation_span
 from posefix.models.repairer import Normalisation, Repairer, RepairerConfig
 from posefix.train.windows import augment, repair_batch, training_windows
 
@@ -35,8 +36,10 @@ class TrainConfig(BaseModel):
     weight_decay: float = 0.01
     warmup: int = 300
     ema: float = 0.999
-    width: int = 384
+    network: str = "mixer"
+    width: int = 256
     depth: int = 8
+    heads: int = 4
     window: int = 50
     stride: int = 2
     phases: list[float] = [0.0, 0.2, 0.4, 0.6, 0.8]
@@ -58,35 +61,47 @@ def _distributed() -> tuple[int, int]:
     return 0, 1
 
 
-def estimate_normalisation(windows: np.ndarray, rng: np.random.Generator, skeleton: str, count: int = 2000) -> Normalisation:
+def estimate_normalisation(windows: np.ndarray, rng: np.random.Generator, skeleton: str, count: int = 3000) -> Normalisation:
+    """Mean pose, position scale, and the RMS correction to the guess by distance to the nearest observation."""
     mean_pose = windows.mean(axis=(0, 1))
     position_scale = float(np.sqrt(((windows - mean_pose) ** 2).mean()))
-    pick = windows[rng.choice(len(windows), size=min(count, len(windows)), replace=False)]
+    pick = windows[rng.choice(len(windows), size=min(count, len(windows)), replace=True)]
     batch = repair_batch(pick, rng, skeleton)
-    residual = batch.clean - batch.guess
-    missing = ~batch.mask
-    residual_scale = float(np.sqrt((residual[missing] ** 2).mean()))
-    return Normalisation(mean_pose=mean_pose.tolist(), position_scale=position_scale, residual_scale=residual_scale)
+    squared = ((batch.clean - batch.guess) ** 2).mean(axis=-1)  # per coordinate, (B, T, J)
+    span = interpolation_span(batch.mask)
+    noisy = batch.confidence < 1
+    clean_window = ~(noisy & batch.mask).any(axis=(1, 2))[:, None, None]
+    table = []
+    for g in range(windows.shape[1] + 1):
+        chosen = squared[(span == g) & clean_window]
+        table.append(float(np.sqrt(chosen.mean())) if chosen.size >= 50 else (table[-1] if table else 1.0))
+    # Observed entries: the noise of noisy observations sets the scale (clean ones have no correction).
+    table[0] = float(np.sqrt(squared[batch.mask & noisy].mean())) if (batch.mask & noisy).any() else 1.0
+    # A longer span never needs a smaller correction: keep the table monotone (and at least 1 mm).
+    table[1:] = np.maximum.accumulate(np.maximum(table[1:], 1.0)).tolist()
+    return Normalisation(mean_pose=mean_pose.tolist(), position_scale=position_scale, residual_scale_by_span=table)
 
 
 def loss_on_batch(model: Repairer, network, batch, schedule: CosineSchedule, generator: torch.Generator, device) -> torch.Tensor:
-    """x0-space MSE of the correction, weighted by clamp(SNR, 1, 5)."""
+    """x0-space MSE of the correction, weighted by clamp(SNR, 1, 5); missing and observed
+    entries are averaged separately so that noisy windows do not drown the occluded ones."""
     clean = torch.from_numpy(batch.clean).to(device)
     guess = torch.from_numpy(batch.guess).to(device)
     mask = torch.from_numpy(batch.mask.astype(np.float32)).to(device)
-    target = (clean - guess) / model._residual_scale
+    confidence = torch.from_numpy(batch.confidence).to(device)
+    target = (clean - guess) / model.residual_scale(batch.mask, batch.confidence).to(device)
     b = len(clean)
     t = torch.randint(0, schedule.num_steps, (b,), generator=generator).to(device)
     noise = torch.randn(target.shape, generator=generator).to(device)
     x_t = schedule.add_noise(target, noise, t)
     a, s = schedule.signal_and_noise(t)
-    inputs = model.network_inputs(x_t, guess, mask, mask)
-    v = network(inputs, t)
+    v = network(model.network_inputs(x_t, guess, mask, confidence), t)
     shape = (-1, 1, 1, 1)
     x0 = a.view(shape) * x_t - s.view(shape) * v
-    snr = (a**2 / s**2).clamp(1.0, 5.0)
-    per_sample = ((x0 - target) ** 2).mean(dim=(1, 2, 3))
-    return (snr * per_sample).mean()
+    weight = (a**2 / s**2).clamp(1.0, 5.0).view(-1, 1, 1)
+    squared = weight * ((x0 - target) ** 2).mean(dim=-1)  # (B, T, J)
+    missing = 1.0 - mask
+    return (squared * missing).sum() / missing.sum().clamp(min=1) + (squared * mask).sum() / mask.sum().clamp(min=1)
 
 
 def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool = True) -> Path:
@@ -102,7 +117,8 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
 
     windows = training_windows(root, length=config.window, stride=config.stride, phases=config.phases)
     norm = estimate_normalisation(windows, np.random.default_rng(config.seed), "cmu25")
-    net_config = NetworkConfig(kind="mixer", frames=config.window, joints=windows.shape[2], width=config.width, depth=config.depth)
+    net_config = NetworkConfig(kind=config.network, frames=config.window, joints=windows.shape[2], width=config.width,
+                               depth=config.depth, heads=config.heads)
     model = Repairer(RepairerConfig(window=config.window, network=net_config, normalisation=norm))
     network = model.network.to(device)
     model._mean_pose = model._mean_pose.to(device)
@@ -127,9 +143,10 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
     else:
         ddp = network
     log_path = out / "train.log"
+    out.mkdir(parents=True, exist_ok=True)
     if rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
         (out / "train_config.json").write_text(config.model_dump_json(indent=1))
+        (out / "model_config.json").write_text(model.config.model_dump_json(indent=1))
     bar = _progress(config.iterations, start_step, progress and rank == 0)
     running = None
     for step in range(start_step, config.iterations):
@@ -156,6 +173,9 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
             if (step + 1) % config.checkpoint_every == 0 or step + 1 == config.iterations:
                 _save_checkpoint(checkpoint, network, ema, optimizer, step + 1)
     bar.close()
+    if world > 1:
+        # Every process records a digest of its weights: data parallelism must keep them identical.
+        (out / f"rank{rank}.sha256").write_text(_digest(network) + "\n")
     if rank == 0:
         model.network = ema.cpu()
         model._mean_pose = model._mean_pose.cpu()
@@ -169,6 +189,16 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
     if world > 1:
         dist.barrier()
     return out / "final"
+
+
+def _digest(network) -> str:
+    import hashlib
+
+    digest = hashlib.sha256()
+    for name, tensor in sorted(network.state_dict().items()):
+        digest.update(name.encode())
+        digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
+    return digest.hexdigest()
 
 
 def _save_checkpoint(path: Path, network, ema, optimizer, step: int) -> None:

@@ -10,6 +10,7 @@ from posefix import skeletons
 from posefix.baselines import interpolate_missing
 from posefix.corrupt import corrupt
 from posefix.io.dataset import load_split, windows
+from posefix.models.repairer import NOISY_CONFIDENCE
 
 # What training draws from: every benchmark pattern, with the random ones at varied rates.
 TRAIN_PATTERNS = (
@@ -58,6 +59,7 @@ class RepairBatch:
     observed: np.ndarray  # (B, T, J, 3), NaN where missing
     mask: np.ndarray  # (B, T, J)
     guess: np.ndarray  # (B, T, J, 3) linear interpolation of the observed
+    confidence: np.ndarray  # (B, T, J): 1 on clean observed joints, NOISY_CONFIDENCE on noisy ones, 0 on missing
 
 
 def repair_batch(clean: np.ndarray, rng: np.random.Generator, skeleton: str) -> RepairBatch:
@@ -70,4 +72,6 @@ def repair_batch(clean: np.ndarray, rng: np.random.Generator, skeleton: str) -> 
         mask[empty, 0] = True
         observed[empty, 0] = clean[empty, 0]
     guess = interpolate_missing(observed, mask).astype(np.float32)
-    return RepairBatch(clean=clean, observed=observed, mask=mask, guess=guess)
+    noisy = np.array([c.noisy for c in corrupted])
+    confidence = mask * np.where(noisy, NOISY_CONFIDENCE, 1.0)[:, None, None]
+    return RepairBatch(clean=clean, observed=observed, mask=mask, guess=guess, confidence=confidence.astype(np.float32))

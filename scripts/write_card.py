@@ -1,0 +1,94 @@
+"""Write a model folder's CARD.md from its config and the benchmark's JSON records.
+
+    posefix bench --task repair --json runs/repair.json
+    posefix bench --task speed --json runs/speed.json
+    python scripts/write_card.py pretrained/cmu25-repairer --repair runs/repair.json --speed runs/speed.json \
+        --command "posefix train repairer ..."
+
+Every number in the card comes from those records; nothing is typed in by hand.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def markdown_table(records: list[dict], rows: str, columns: str, fmt: str = "{:.1f}") -> str:
+    column_keys = list(dict.fromkeys(r[columns] for r in records))
+    row_keys = list(dict.fromkeys(r[rows] for r in records))
+    cells = {(r[rows], r[columns]): r["value"] for r in records}
+    lines = ["| " + " | ".join([rows] + column_keys) + " |", "|" + "---|" * (len(column_keys) + 1)]
+    for row in row_keys:
+        values = [fmt.format(cells[(row, c)]) if (row, c) in cells else "-" for c in column_keys]
+        lines.append("| " + " | ".join([row] + values) + " |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("folder", type=Path)
+    parser.add_argument("--repair", type=Path, required=True, help="JSON of `posefix bench --task repair`")
+    parser.add_argument("--speed", type=Path, required=True, help="JSON of `posefix bench --task speed`")
+    parser.add_argument("--command", required=True, help="the exact training command")
+    args = parser.parse_args()
+
+    config = json.loads((args.folder / "config.json").read_text())
+    repair = json.loads(args.repair.read_text())
+    speed = json.loads(args.speed.read_text())
+    rade = [r for r in repair if r["metric"] == "r-ADE"]
+    observed = [r for r in repair if r["metric"] == "observed error"]
+    value = {(r["method"], r["corruption"]): r["value"] for r in rade}
+    default = f"ddim {config['default_steps']} steps x {config['default_samples']} samples"
+    default_ms = next((r["value"] for r in speed if r["method"] == default and r["metric"] == "ms/window @ batch 1"), float("nan"))
+    reference_ms = next((r["value"] for r in speed if r["method"].startswith("reference")), float("nan"))
+    training = config.get("training", {})
+    net = config["network"]
+    headline = (f"> r-ADE {value[('repairer', 'random-joints-0.4')]:.1f} mm at random-joints-0.4 (linear interpolation "
+                f"{value[('linear-interp', 'random-joints-0.4')]:.1f}, PCA {value[('pca', 'random-joints-0.4')]:.1f}); "
+                f"{default_ms:.0f} ms per window on 2 CPU threads")
+    card = f"""# {args.folder.name}
+
+{headline}
+
+A conditional-diffusion Repairer for the `{config['skeleton']}` skeleton at {config['fps']:g} fps over
+{config['window']}-frame windows (longer sequences go through blended overlapping windows, shorter ones are
+padded as missing). It diffuses the correction to a linear-interpolation first guess, scaled by the span of
+each gap, with a `{net['kind']}` denoiser ({net['depth']} layers, width {net['width']}); observed joints are kept
+exactly unless `denoise=True` or a confidence below 1 is given.
+
+## Training
+
+- command: `{args.command}`
+- data: {training.get('data', '?')}; test files never seen
+- {training.get('iterations', '?')} steps at batch {training.get('batch_size', '?')}, seed {training.get('seed', '?')},
+  {training.get('processes', 1)} process(es); wall time {training.get('wall_time_s', 0) / 60:.1f} min on {training.get('machine', '?')}
+- weights: half precision, sha256 `{config.get('weights_sha256')}`
+
+## Repair benchmark (`posefix bench --task repair`, P1 test windows, {rade[0]['n_windows']} windows)
+
+r-ADE (mm) on the joints missing in the input. Repairer rows are deployable: the mean of
+5 samples from the default sampler. The oracle row picks the best sample per window with the ground truth
+and is not usable at run time.
+
+{markdown_table(rade, 'method', 'corruption')}
+
+Error (mm) on observed but noisy joints, before (input) and after repair:
+
+{markdown_table(observed, 'method', 'corruption')}
+
+## Steps versus error versus time (`posefix bench --task speed`)
+
+2 CPU threads. r-ADE at random-joints-0.4 on all P1 test windows; the reference row is the seed
+paper's network (12 layers, 64 channels, one token per coordinate, DDPM 50 steps), random weights,
+timed in the same run: {reference_ms / default_ms:.0f}x slower than the default ({default}).
+
+{markdown_table(speed, 'method', 'metric')}
+"""
+    (args.folder / "CARD.md").write_text(card)
+    print(f"wrote {args.folder / 'CARD.md'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,37 @@
+"""The benchmark reproduces the reference figures of PROTOCOLS.md on the full P1 test windows."""
+
+import pytest
+
+from posefix.baselines import LinearInterpolation, PCACompletion
+from posefix.bench.protocols import p1_windows
+from posefix.bench.repair import run_repair_bench
+
+REFERENCE_LINEAR = {"random-joints-0.1": 8.0, "random-joints-0.2": 9.2, "random-joints-0.4": 13.4}
+REFERENCE_PCA = {"random-joints-0.1": 7.9, "random-joints-0.2": 8.4, "random-joints-0.4": 11.3}
+
+
+@pytest.fixture(scope="module")
+def records(data_root):
+    windows = p1_windows(data_root, task="repair")
+    assert len(windows.windows) == 189
+    methods = {"linear-interp": LinearInterpolation(), "pca": PCACompletion()}
+    return run_repair_bench(windows, methods, patterns=list(REFERENCE_LINEAR))
+
+
+def _value(records, method, pattern):
+    return next(r.value for r in records if r.method == method and r.corruption == pattern and r.metric == "r-ADE")
+
+
+@pytest.mark.parametrize("pattern", list(REFERENCE_LINEAR))
+def test_linear_interpolation_matches_reference_within_5_percent(records, pattern):
+    assert _value(records, "linear-interp", pattern) == pytest.approx(REFERENCE_LINEAR[pattern], rel=0.05)
+
+
+@pytest.mark.parametrize("pattern", list(REFERENCE_PCA))
+def test_pca_at_least_as_good_as_reference(records, pattern):
+    assert _value(records, "pca", pattern) <= REFERENCE_PCA[pattern]
+
+
+def test_forecast_windows_are_50_plus_25(data_root):
+    windows = p1_windows(data_root, task="forecast")
+    assert windows.past.shape[1:] == (50, 25, 3) and windows.target.shape[1:] == (25, 25, 3)

@@ -1,0 +1,94 @@
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from posefix.io import load, save
+
+POSEFIX = [sys.executable, "-m", "posefix.cli"]
+
+
+def run(*args, cwd=None):
+    return subprocess.run([*POSEFIX, *map(str, args)], capture_output=True, text=True, cwd=cwd)
+
+
+@pytest.fixture
+def clean_file(tmp_path, walking):
+    return save(tmp_path / "walk.npz", walking)
+
+
+def test_help_reads_like_a_manual():
+    out = run("--help")
+    assert out.returncode == 0
+    for command in ("convert", "corrupt", "repair", "predict", "plot", "bench", "train", "models", "demo"):
+        assert command in out.stdout
+    repair_help = run("repair", "--help").stdout
+    assert "--steps" in repair_help and "--denoise" in repair_help and "uncertainty" in repair_help
+
+
+def test_convert_corrupt_repair_predict_plot(tmp_path, data_root, clean_file):
+    converted = tmp_path / "conv.npz"
+    assert run("convert", data_root / "test/walking/walking_1.txt", "-o", converted).returncode == 0
+    assert load(converted).positions.shape == (75, 25, 3)
+    before = clean_file.read_bytes()
+    occluded = tmp_path / "occ.npz"
+    out = run("corrupt", clean_file, "--pattern", "random-joints-0.3", "-o", occluded)
+    assert out.returncode == 0, out.stderr
+    assert clean_file.read_bytes() == before
+    assert 0.2 < 1 - load(occluded).mask.mean() < 0.4
+    out = run("repair", occluded, "--method", "linear")
+    assert out.returncode == 0, out.stderr
+    repaired = load(tmp_path / "occ.repaired.npz")
+    assert np.isfinite(repaired.positions).all() and (~repaired.extras["observed_mask"]).sum() == (~load(occluded).mask).sum()
+    out = run("predict", tmp_path / "occ.repaired.npz", "--predictor", "constant-velocity", "--horizon", "10")
+    assert out.returncode == 0, out.stderr
+    forecast = load(tmp_path / "occ.repaired.forecast.npz")
+    assert forecast.extras["forecast"].shape == (10, 25, 3)
+    for suffix in (".png", ".gif"):
+        picture = tmp_path / f"pic{suffix}"
+        out = run("plot", tmp_path / "occ.repaired.forecast.npz", "-o", picture)
+        assert out.returncode == 0, out.stderr
+        assert picture.stat().st_size > 1000
+
+
+@pytest.mark.parametrize(
+    "args,message",
+    [
+        (("repair", "{missing}"), "no such file"),
+        (("repair", "{text}"), "not an .npz"),
+        (("corrupt", "{clean}", "--pattern", "blur"), "unknown corruption"),
+        (("corrupt", "{clean}", "--pattern", "leg-arm", "-o", "{clean}"), "output path is the input"),
+        (("predict", "{clean}", "--predictor", "lstm"), "unknown predictor"),
+        (("predict", "{occluded}"), "no repair stage"),
+        (("convert", "{text}"), "values a line"),
+        (("plot", "{clean}", "-o", "{tmp}/x.jpg"), ".png"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line_reason(tmp_path, clean_file, args, message):
+    text = tmp_path / "notes.npz"
+    text.write_text("1,2,3\n")
+    occluded = tmp_path / "occluded.npz"
+    run("corrupt", clean_file, "--pattern", "leg-arm", "-o", occluded)
+    names = {"missing": tmp_path / "nope.npz", "text": text, "clean": clean_file, "occluded": occluded, "tmp": tmp_path}
+    before = clean_file.read_bytes()
+    out = run(*[a.format(**names) for a in args])
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert message in out.stderr and "Traceback" not in out.stderr
+    assert len(out.stderr.strip().splitlines()) <= 3
+    assert clean_file.read_bytes() == before
+
+
+def test_bench_quick_repair_and_forecast(tmp_path):
+    json_path = tmp_path / "bench.json"
+    out = run("bench", "--task", "repair", "--quick", "--model", "none", "--json", json_path)
+    assert out.returncode == 0, out.stderr
+    assert "linear-interp" in out.stdout and "missing-frames" in out.stdout
+    import json
+
+    records = json.loads(json_path.read_text())
+    assert {r["method"] for r in records} >= {"linear-interp", "pca"}
+    assert all({"method", "corruption", "metric", "value", "n_windows", "seconds"} <= set(r) for r in records)
+    out = run("bench", "--task", "forecast", "--quick", "--model", "none")
+    assert out.returncode == 0, out.stderr
+    assert "zero-velocity" in out.stdout and "1000 ms" in out.stdout

@@ -1,0 +1,35 @@
+import torch
+
+from posefix.diffusion import CosineSchedule, DDIMSampler, DDPMSampler, NetworkConfig, build_network, make_sampler, reference_config
+
+
+def test_cosine_schedule_matches_the_paper_setup():
+    schedule = CosineSchedule(50)
+    assert schedule.betas.max() <= 0.5 and torch.all(schedule.betas > 0)
+    assert torch.all(schedule.alpha_bar[1:] < schedule.alpha_bar[:-1])
+    # The smallest noise level is about 0.04 data units (NOTES.md).
+    assert abs(float((1 - schedule.alpha_bar[0]).sqrt()) - 0.041) < 0.005
+
+
+def test_samplers_recover_x0_given_a_perfect_denoiser():
+    schedule = CosineSchedule(50)
+    x0 = torch.randn(3, 5, 4, 3)
+    oracle = lambda x_t, t: x0  # noqa: E731
+    noise = torch.randn(x0.shape, generator=torch.Generator().manual_seed(0))
+    for sampler in (DDPMSampler(schedule), DDIMSampler(schedule, 5), DDIMSampler(schedule, 1)):
+        torch.testing.assert_close(sampler.sample(oracle, noise, torch.Generator().manual_seed(1)), x0, atol=1e-3, rtol=1e-4)
+
+
+def test_ddim_visits_evenly_spaced_steps_and_make_sampler_picks_by_steps():
+    schedule = CosineSchedule(50)
+    assert DDIMSampler(schedule, 5).timesteps() == [49, 37, 24, 12, 0]
+    assert isinstance(make_sampler(schedule, 50), DDPMSampler) and isinstance(make_sampler(schedule, None), DDPMSampler)
+    assert make_sampler(schedule, 3).steps == 3
+
+
+def test_networks_map_inputs_to_velocity_of_the_right_shape():
+    inputs, t = torch.randn(2, 50, 25, 8), torch.tensor([0, 49])
+    for config in (NetworkConfig(kind="mixer", width=32, depth=2), NetworkConfig(kind="frames", width=32, depth=2, heads=4),
+                   reference_config().model_copy(update={"depth": 1})):
+        out = build_network(config)(inputs, t)
+        assert out.shape == (2, 50, 25, 3)

@@ -1,0 +1,78 @@
+import numpy as np
+import pytest
+import torch
+
+from posefix.baselines import interpolate_missing
+from posefix.diffusion import NetworkConfig
+from posefix.errors import PosefixInputError
+from posefix.models.repairer import Normalisation, Repairer, RepairerConfig
+
+
+@pytest.fixture(scope="module")
+def untrained(walking):
+    """A Repairer whose network has its initial (zero) output: it returns the first guess."""
+    norm = Normalisation(mean_pose=walking.positions.mean(0).tolist(), position_scale=100.0, residual_scale_by_span=[30.0] * 51)
+    return Repairer(RepairerConfig(network=NetworkConfig(kind="frames", width=32, depth=1, heads=4), normalisation=norm))
+
+
+@pytest.fixture
+def occluded(walking):
+    rng = np.random.default_rng(0)
+    clean = walking.positions[:50]
+    mask = rng.random(clean.shape[:2]) > 0.4
+    return clean, np.where(mask[..., None], clean, np.nan), mask
+
+
+def test_zero_network_returns_the_linear_guess_and_keeps_observed(untrained, occluded):
+    clean, values, mask = occluded
+    result = untrained.repair(values, steps=1, samples=3, seed=0)  # NaN marks missing
+    np.testing.assert_allclose(result.positions, interpolate_missing(values, mask), atol=4.0)
+    np.testing.assert_array_equal(result.positions[mask], clean[mask])
+    assert result.uncertainty.shape == (50, 25) and (result.uncertainty[mask] == 0).all()
+    assert result.samples.shape == (3, 50, 25, 3)
+
+
+def test_seed_makes_samples_reproducible_and_torch_input_works(untrained, occluded):
+    _, values, mask = occluded
+    a = untrained.repair(torch.from_numpy(values), torch.from_numpy(mask), steps=5, samples=2, seed=3)
+    b = untrained.repair(values, mask, steps=5, samples=2, seed=3)
+    np.testing.assert_array_equal(a.positions, b.positions)
+
+
+def test_denoise_and_confidence_let_observed_joints_move(untrained, occluded):
+    clean, values, mask = occluded
+    moved = untrained.repair(values, mask, steps=5, samples=1, seed=0, denoise=True).positions
+    assert not np.allclose(moved[mask], clean[mask])
+    confidence = np.where(mask, 0.5, 0.0).astype(np.float32)
+    half = untrained.repair(values, mask, confidence=confidence, steps=5, samples=1, seed=0).positions
+    np.testing.assert_allclose(half[mask], 0.5 * clean[mask] + 0.5 * moved[mask], atol=1e-3)
+
+
+@pytest.mark.parametrize("frames", [2, 20, 130])
+def test_any_length_and_batches(untrained, walking, frames):
+    clean = np.concatenate([walking.positions] * 2)[:frames]
+    values = clean.copy()
+    values[::3, 5] = np.nan
+    single = untrained.repair(values, steps=2, samples=1, seed=0)
+    assert single.positions.shape == (frames, 25, 3) and np.isfinite(single.positions).all()
+    batch = untrained.repair(np.stack([values, values]), steps=2, samples=1, seed=0)
+    assert batch.positions.shape == (2, frames, 25, 3)
+
+
+def test_other_frame_rates_are_resampled_and_back(untrained, walking):
+    values = walking.positions.copy()
+    values[10:20, 3] = np.nan
+    out = untrained.repair(values, fps=50.0, steps=1, samples=1, seed=0)
+    assert out.positions.shape == values.shape and np.isfinite(out.positions).all()
+    np.testing.assert_array_equal(out.positions[:10], walking.positions[:10])
+
+
+def test_bad_input(untrained, walking):
+    with pytest.raises(PosefixInputError, match="nothing to repair"):
+        untrained.repair(np.full((50, 25, 3), np.nan))
+    with pytest.raises(PosefixInputError, match="22 joints but skeleton 'cmu25'"):
+        untrained.repair(walking.positions[:, :22])
+    with pytest.raises(PosefixInputError, match="steps must be between 1 and 50"):
+        untrained.repair(walking.positions, steps=0)
+    with pytest.raises(PosefixInputError, match="at least 2"):
+        untrained.repair(walking.positions[:1])

@@ -1,0 +1,44 @@
+"""Training runs a few real steps on the train split; data-parallel runs keep weights identical."""
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from posefix.models import Repairer
+from posefix.train.repairer import TrainConfig, train_repairer
+
+TINY = dict(iterations=4, batch_size=4, width=16, depth=1, heads=2, network="frames", stride=50, phases=[0.0],
+            checkpoint_every=2, log_every=2, threads=1)
+
+
+def test_training_writes_checkpoints_a_loadable_model_and_resumes(tmp_path, data_root):
+    config = TrainConfig(data=str(data_root), out=str(tmp_path / "run"), **TINY)
+    final = train_repairer(config, progress=False)
+    model = Repairer.from_pretrained(final)
+    assert model.config.training["iterations"] == 4 and model.config.network.width == 16
+    assert (tmp_path / "run" / "checkpoint.safetensors").is_file()
+    log = (tmp_path / "run" / "train.log").read_text().splitlines()
+    assert len(log) == 2 and '"loss"' in log[0]
+    longer = config.model_copy(update={"iterations": 6})
+    train_repairer(longer, resume=True, progress=False)
+    log = (tmp_path / "run" / "train.log").read_text().splitlines()
+    assert len(log) == 3  # steps 5-6 only: the first four were not run again
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="torchrun with gloo")
+def test_two_gloo_processes_end_with_identical_weights(tmp_path, data_root):
+    out = tmp_path / "ddp"
+    command = [
+        sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2", "--master-port", "29533",
+        "-m", "posefix.cli", "train", "repairer", "--data", str(data_root), "--out", str(out),
+        "--iterations", "3", "--batch-size", "4", "--width", "16", "--depth", "1", "--network", "mixer",
+        "--stride", "50", "--phase", "0.0", "--threads", "1",
+    ]
+    env = {**os.environ, "POSEFIX_BACKEND": "gloo", "OMP_NUM_THREADS": "1"}
+    result = subprocess.run(command, capture_output=True, text=True, env=env, timeout=300)
+    assert result.returncode == 0, result.stderr[-3000:]
+    digests = [(out / f"rank{r}.sha256").read_text() for r in (0, 1)]
+    assert digests[0] == digests[1]
+    assert Repairer.from_pretrained(out / "final").config.training["processes"] == 2
