@@ -9,6 +9,7 @@
 
 from posefix import adapters
 from posefix.baselines import LinearInterpolation, PCACompletion
+from posefix.dropin import dropin
 from posefix.errors import PosefixError, PosefixInputError, PosefixWeightsError
 from posefix.io import load, read_expmap, save
 from posefix.models import Repairer
@@ -21,5 +22,5 @@ __version__ = "0.1.0"
 __all__ = [
     "LinearInterpolation", "PCACompletion", "Pipeline", "PipelineResult", "PosefixError", "PosefixInputError",
     "PosefixWeightsError", "Predictor", "RefineStage", "Repairer", "RepairResult", "RepairStage", "Sequence",
-    "adapters", "load", "read_expmap", "save",
+    "adapters", "dropin", "load", "read_expmap", "save",
 ]

@@ -115,10 +115,8 @@ def repair(
     stage = _repair_stage(method, model)
     if method == RepairMethod.repairer:
         result = stage.repair(sequence.positions, sequence.mask, confidence=sequence.confidence, fps=sequence.fps,
-                              steps=steps, samples=samples, seed=seed, denoise=denoise)
+                              steps=steps, samples=samples, seed=seed, denoise=denoise, skeleton=sequence.skeleton)
     else:
-        if stage.skeleton is None and sequence.skeleton is None:
-            raise PosefixInputError("the input has no skeleton")
         result = stage.repair(sequence.positions, sequence.mask)
     output = output or _default_output(source, "repaired")
     extra = {} if result.uncertainty is None else {"uncertainty": result.uncertainty}

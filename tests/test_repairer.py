@@ -76,3 +76,8 @@ def test_bad_input(untrained, walking):
         untrained.repair(walking.positions, steps=0)
     with pytest.raises(PosefixInputError, match="at least 2"):
         untrained.repair(walking.positions[:1])
+
+
+def test_skeleton_mismatch_names_both(untrained, walking):
+    with pytest.raises(PosefixInputError, match="'h36m22' but this Repairer was trained on 'cmu25'"):
+        untrained.repair(walking.positions, skeleton="h36m22")

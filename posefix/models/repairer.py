@@ -135,6 +135,7 @@ class Repairer(RepairStage):
         samples: int | None = None,
         seed: int | None = None,
         denoise: bool = False,
+        skeleton: str | None = None,
     ) -> RepairResult:
         """Repair (T, J, 3) or (B, T, J, 3) positions in mm (numpy or torch).
 
@@ -144,7 +145,13 @@ class Repairer(RepairStage):
         DDPM; fewer: DDIM), ``samples`` how many samples are averaged (the
         uncertainty is their spread). ``denoise`` lets observed joints move;
         a ``confidence`` in [0, 1] per joint blends observation and model.
+        ``skeleton``, when given, must be the model's.
         """
+        if skeleton is not None and skeleton != self.skeleton:
+            raise PosefixInputError(
+                f"the input is on skeleton {skeleton!r} but this Repairer was trained on {self.skeleton!r}; "
+                f"use a {skeleton} model (see `posefix models`) or convert the data to {self.skeleton}"
+            )
         values = check_positions(positions, self.skeleton, min_frames=2)
         observed = check_mask(mask, values)
         conf = check_confidence(confidence, observed)

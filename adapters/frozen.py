@@ -1,0 +1,82 @@
+"""What every shim around a user's frozen ``nn.Module`` shares.
+
+The shim converts canonical (B, O, J, 3) millimetre tensors to the model's
+flattened layout (feature ``3*j + c``, kept joints in ascending order) and
+units, runs the model in eval mode without gradients on the model's own
+device, and leaves the model's training mode and ``requires_grad`` flags as
+the user had them.
+"""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+
+import torch
+
+from posefix import skeletons
+from posefix.errors import PosefixInputError
+from posefix.skeletons import CMU_CODE_UNIT_MM
+
+
+def literature_units_and_rate(skeleton: str) -> tuple[float, float]:
+    """(mm per model unit, frames per second) of the forecasting literature's data for a skeleton.
+
+    CMU models are trained on code units (0.806 mm) at 60 Hz (120 Hz files down-sampled by 2);
+    Human3.6M models on mm at 25 Hz.
+    """
+    full = skeletons.get(skeleton).full
+    return (CMU_CODE_UNIT_MM, 60.0) if full == "cmu38" else (1.0, 25.0)
+
+
+@contextmanager
+def frozen(model: torch.nn.Module):
+    """Eval mode and no gradients for the call; the user's mode and flags come back afterwards."""
+    was_training = model.training
+    flags = [p.requires_grad for p in model.parameters()]
+    model.eval()
+    try:
+        with torch.inference_mode():
+            yield
+    finally:
+        model.train(was_training)
+        for p, flag in zip(model.parameters(), flags):
+            p.requires_grad_(flag)
+
+
+def model_device(model: torch.nn.Module) -> torch.device:
+    parameter = next(model.parameters(), None)
+    return parameter.device if parameter is not None else torch.device("cpu")
+
+
+class FrozenModuleAdapter:
+    """Base of the HRI and PGBIG shims: layout, units, device and frozen state."""
+
+    name = "frozen-module"
+
+    def __init__(self, model: torch.nn.Module, skeleton: str, *, in_features: int | None,
+                 mm_per_unit: float | None = None, fps: float | None = None):
+        if not isinstance(model, torch.nn.Module):
+            raise PosefixInputError(f"{type(self).__name__} wraps a torch.nn.Module, got {type(model).__name__}")
+        skel = skeletons.get(skeleton)
+        default_unit, default_fps = literature_units_and_rate(skeleton)
+        self.model = model
+        self.skeleton = skeleton
+        self.mm_per_unit = float(mm_per_unit or default_unit)
+        self.fps = float(fps or default_fps)
+        expected = 3 * skel.num_joints
+        if in_features is not None and in_features != expected:
+            raise PosefixInputError(
+                f"the wrapped model takes {in_features} features a frame, but skeleton {skeleton!r} has "
+                f"{skel.num_joints} joints ({expected} features); pass the skeleton the model was trained on "
+                f"(Human3.6M checkpoints: h36m22, 66 features; CMU: cmu25, 75 features)"
+            )
+
+    def to_model(self, observed: torch.Tensor) -> torch.Tensor:
+        """(B, T, J, 3) mm -> (B, T, 3J) in the model's units, on the model's device."""
+        b, t, j, _ = observed.shape
+        return (observed / self.mm_per_unit).reshape(b, t, j * 3).to(model_device(self.model), torch.float32)
+
+    def from_model(self, features: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+        """(B, H, 3J) model units -> (B, H, J, 3) mm on the caller's device and dtype."""
+        b, h, _ = features.shape
+        return (features.reshape(b, h, -1, 3) * self.mm_per_unit).to(like.device, like.dtype)

@@ -1,0 +1,40 @@
+"""The shipped Repairer beats the baselines on real P1 test windows (a quick subset)."""
+
+import numpy as np
+import pytest
+
+from posefix.baselines import LinearInterpolation, PCACompletion
+from posefix.bench.protocols import p1_windows
+from posefix.bench.repair import run_repair_bench
+from posefix.models import Repairer
+
+
+@pytest.fixture(scope="module")
+def records(data_root):
+    windows = p1_windows(data_root, task="repair", quick=True)
+    methods = {"linear-interp": LinearInterpolation(), "pca": PCACompletion(), "repairer": Repairer.from_pretrained("cmu25")}
+    return run_repair_bench(windows, methods, patterns=["random-joints-0.4", "leg-arm", "gauss-50"], samples=3)
+
+
+def value(records, method, pattern, metric="r-ADE"):
+    return next(r.value for r in records if r.method == method and r.corruption == pattern and r.metric == metric)
+
+
+@pytest.mark.parametrize("pattern", ["random-joints-0.4", "leg-arm"])
+def test_repairer_beats_both_baselines(records, pattern):
+    best_baseline = min(value(records, "linear-interp", pattern), value(records, "pca", pattern))
+    assert value(records, "repairer", pattern) < best_baseline
+
+
+def test_oracle_rows_are_labelled_apart_from_deployable_ones(records):
+    oracle = [r for r in records if r.method.startswith("repairer oracle")]
+    assert oracle and all(r.kind == "oracle best-of-3" for r in oracle)
+    assert all(r.kind == "deployable" for r in records if r.method == "repairer")
+    assert value(records, "repairer oracle best-of-3", "leg-arm") < value(records, "linear-interp", "leg-arm")
+
+
+def test_denoise_mode_lowers_the_error_on_noisy_observed_joints(records):
+    before = value(records, "input (no repair)", "gauss-50", "observed error")
+    after = value(records, "repairer (denoise)", "gauss-50", "observed error")
+    assert after < before
+    assert np.isfinite(value(records, "repairer (denoise)", "gauss-50"))
