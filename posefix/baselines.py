@@ -113,3 +113,13 @@ class PCACompletion(RepairStage):
     def repair_batch(self, positions, mask, confidence=None) -> RepairResult:
         filled = low_rank_complete(positions, mask, self.rank, self.iterations)
         return RepairResult(positions=filled.astype(np.float32), uncertainty=None)
+
+
+class ZeroFill(RepairStage):
+    """No repair: missing joints are set to 0 (the root), what a model that cannot read NaN receives.
+    The benchmark's "raw" rows use it to show how a frozen model degrades on occluded input."""
+
+    name = "raw (missing = 0)"
+
+    def repair_batch(self, positions, mask, confidence=None) -> RepairResult:
+        return RepairResult(positions=np.where(mask[..., None], np.nan_to_num(positions), 0.0).astype(np.float32))

@@ -178,13 +178,16 @@ def plot(
 class Task(str, Enum):
     repair = "repair"
     forecast = "forecast"
+    pipeline = "pipeline"
     speed = "speed"
 
 
 @app.command()
 def bench(
     protocol: str = typer.Option("cmu25@25fps", help="Benchmark protocol (see PROTOCOLS.md): cmu25@25fps."),
-    task: Task = typer.Option(Task.repair, help="repair: r-ADE per corruption; forecast: MPJPE per horizon; speed: repair timings."),
+    task: Task = typer.Option(Task.repair, help="repair: r-ADE per corruption; forecast: MPJPE per horizon of the baselines; "
+                              "pipeline: one --predictor raw / repaired; speed: repair timings versus steps."),
+    predictor: str = typer.Option("mlp", help="With --task pipeline: zero-velocity, constant-velocity, mlp or MODULE:FACTORY."),
     data: Optional[Path] = typer.Option(None, help="CMU-Mocap folder with test/ (default ../shared/data/cmu_mocap)."),
     model: str = typer.Option("cmu25", help="Repairer to evaluate beside the baselines ('none' for baselines only)."),
     samples: int = typer.Option(5, help="Repairer samples: deployable = their mean; the oracle row picks the best."),
@@ -202,7 +205,7 @@ def bench(
     from posefix.bench.records import write_json
     from posefix.corrupt import PATTERNS
 
-    windows = protocol_windows(protocol, data, task="repair" if task != Task.forecast else "forecast", quick=quick)
+    windows = protocol_windows(protocol, data, task="repair" if task in (Task.repair, Task.speed) else "forecast", quick=quick)
     repairer = None if model == "none" else _repair_stage(RepairMethod.repairer, model)
     console.print(f"{protocol}: {len(windows.windows)} test windows{' (quick subset)' if quick else ''}")
     with Progress(console=err_console, transient=True) as progress:
@@ -216,12 +219,17 @@ def bench(
             records = run_repair_bench(windows, methods, samples=samples, steps=steps, seed=seed,
                                        on_progress=lambda: progress.advance(bar))
             tables = report.repair_tables(records)
-        elif task == Task.forecast:
-            from posefix.adapters import ConstantVelocity, ZeroVelocity
+        elif task in (Task.forecast, Task.pipeline):
+            from posefix.adapters import ConstantVelocity, ZeroVelocity, load_predictor
+            from posefix.baselines import ZeroFill
             from posefix.bench.forecast import run_forecast_bench
 
-            predictors = {"zero-velocity": ZeroVelocity(), "constant-velocity": ConstantVelocity()}
-            repairs = {"linear-interp": LinearInterpolation(), "pca": PCACompletion()}
+            if task == Task.forecast:
+                predictors = {"zero-velocity": ZeroVelocity(), "constant-velocity": ConstantVelocity()}
+                repairs = {"linear-interp": LinearInterpolation(), "pca": PCACompletion()}
+            else:
+                predictors = {predictor: load_predictor(predictor, skeleton=windows.skeleton, fps=windows.fps)}
+                repairs = {ZeroFill.name: ZeroFill(), "linear-interp": LinearInterpolation()}
             if repairer is not None:
                 repairs["repairer"] = repairer
             bar = progress.add_task("forecast", total=len(PATTERNS) + 1)
@@ -270,6 +278,25 @@ def train_repairer_command(
                          lr=lr, width=width, depth=depth, seed=seed, device=device, threads=threads, network=network,
                          stride=stride, phases=phase, checkpoint_every=checkpoint_every)
     final = train_repairer(config, resume=resume)
+    console.print(f"wrote {final}")
+
+
+@train_app.command("forecaster")
+def train_forecaster_command(
+    data: Optional[Path] = typer.Option(None, help="CMU-Mocap folder with train/ (default ../shared/data/cmu_mocap)."),
+    out: Path = typer.Option(Path("runs/forecaster"), help="Run folder: log and final/ with the model."),
+    iterations: int = typer.Option(6000, help="Optimiser steps."),
+    batch_size: int = typer.Option(64, help="Windows per step."),
+    seed: int = typer.Option(0, help="Seed of weights and batches."),
+    threads: Optional[int] = typer.Option(None, help="Torch threads."),
+    stride: int = typer.Option(2, help="Frames between training windows."),
+    phase: list[float] = typer.Option([0.0, 0.2, 0.4, 0.6, 0.8], help="Resampling phase offsets; repeat the option."),
+):
+    """Train the small DCT + MLP forecaster on clean train-split windows (a stand-in frozen model)."""
+    from posefix.train.forecaster import TrainForecasterConfig, run
+
+    final = run(TrainForecasterConfig(data=str(data) if data else None, out=str(out), iterations=iterations,
+                                      batch_size=batch_size, seed=seed, threads=threads, stride=stride, phases=phase))
     console.print(f"wrote {final}")
 
 

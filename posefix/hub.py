@@ -28,9 +28,10 @@ CARD = "CARD.md"
 
 
 def _model_classes():
+    from posefix.models.forecaster import ForecasterConfig, MLPForecaster
     from posefix.models.repairer import FORMAT_VERSION, Repairer, RepairerConfig
 
-    return {"repairer": (Repairer, RepairerConfig)}, FORMAT_VERSION
+    return {"repairer": (Repairer, RepairerConfig), "forecaster": (MLPForecaster, ForecasterConfig)}, FORMAT_VERSION
 
 
 def pretrained_root() -> Path:
@@ -54,11 +55,11 @@ def resolve(name_or_path: str | os.PathLike, kind: str) -> Path:
     path = Path(name_or_path)
     if path.is_dir():
         return path
-    root = pretrained_root()
-    for candidate in (root / str(name_or_path), root / f"{name_or_path}-{kind}"):
-        if (candidate / CONFIG).is_file():
-            return candidate
-    names = ", ".join(m["name"] for m in available() if m["kind"] == kind) or "none"
+    shipped = [m for m in available() if m["kind"] == kind]
+    for entry in shipped:
+        if entry["name"] == str(name_or_path) or entry["skeleton"] == str(name_or_path):
+            return entry["path"]
+    names = ", ".join(m["name"] for m in shipped) or "none"
     raise PosefixWeightsError(f"no {kind} called {str(name_or_path)!r}: not a folder, and the shipped {kind}s are: {names}")
 
 

@@ -24,6 +24,7 @@ from posefix.hub import load_state, save_state
 from posefix.io.dataset import find_data_root
 from posefix.baselines import interpolation_span
 from posefix.models.repairer import Normalisation, Repairer, RepairerConfig
+from posefix.train.progress import TrainingProgress
 from posefix.train.windows import augment, repair_batch, training_windows
 
 
@@ -147,7 +148,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
     if rank == 0:
         (out / "train_config.json").write_text(config.model_dump_json(indent=1))
         (out / "model_config.json").write_text(model.config.model_dump_json(indent=1))
-    bar = _progress(config.iterations, start_step, progress and rank == 0)
+    bar = TrainingProgress(config.iterations, start_step, progress and rank == 0)
     running = None
     for step in range(start_step, config.iterations):
         lr = config.lr * min(1.0, (step + 1) / config.warmup) * 0.5 * (1 + math.cos(math.pi * step / config.iterations))
@@ -222,25 +223,3 @@ def _optimizer_state(tensors: dict, layout: dict) -> dict:
     for index, values in layout["state"].items():
         state[int(index)] = {name: tensors[f"opt.{index}.{name}"] if kind == "tensor" else kind for name, kind in values.items()}
     return {"state": state, "param_groups": layout["param_groups"]}
-
-
-class _progress:
-    """A rich progress bar with the running loss, or nothing when disabled."""
-
-    def __init__(self, total: int, done: int, enabled: bool):
-        self.progress = None
-        if enabled:
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-            self.progress = Progress(TextColumn("training"), BarColumn(), MofNCompleteColumn(), TextColumn("loss {task.fields[loss]:.4f}"),
-                                     TimeRemainingColumn())
-            self.progress.start()
-            self.task = self.progress.add_task("train", total=total, completed=done, loss=float("nan"))
-
-    def update(self, advance: int, loss: float) -> None:
-        if self.progress:
-            self.progress.update(self.task, advance=advance, loss=loss)
-
-    def close(self) -> None:
-        if self.progress:
-            self.progress.stop()

@@ -1,0 +1,48 @@
+"""Wrap a frozen PGBIG model: it reads 10 frames, so repairing them matters.
+
+    python examples/pgbig.py                                 # with a stand-in model
+    python examples/pgbig.py --model-code PATH/PGBIG --checkpoint ckpt_best.pth.tar --trust-checkpoint
+
+With --model-code, PATH must hold the user's copy of the PGBIG code (model/stage_4.py); the model is built
+for CMU-25 with the options of THIRD_PARTY.md and cuda_idx='cpu'.
+"""
+
+import argparse
+import sys
+from types import SimpleNamespace
+
+import torch
+from _common import mpjpe_1s, occluded_sample
+from _standins import MultiStageModelStandIn
+
+from posefix import LinearInterpolation, Pipeline, Repairer
+from posefix.adapters import PGBIGAdapter, load_official_checkpoint
+from posefix.baselines import ZeroFill
+from posefix.metrics import r_ade
+
+parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+parser.add_argument("--model-code", help="folder with the PGBIG code (model/stage_4.py)")
+parser.add_argument("--checkpoint", help="ckpt_best.pth.tar of that model")
+parser.add_argument("--trust-checkpoint", action="store_true", help="allow unpickling the checkpoint (it can run code)")
+args = parser.parse_args()
+
+if args.model_code:
+    sys.path.insert(0, args.model_code)
+    from model.stage_4 import MultiStageModel  # the user's own copy
+
+    opt = SimpleNamespace(kernel_size=10, d_model=16, dct_n=35, in_features=75, drop_out=0.3, input_n=10,
+                          output_n=25, num_stage=12, cuda_idx="cpu")
+    net = MultiStageModel(opt)
+    if args.checkpoint:
+        load_official_checkpoint(net, args.checkpoint, trust_pickle=args.trust_checkpoint)
+else:
+    net = MultiStageModelStandIn(in_features=75)
+
+clean, occluded, mask, future = occluded_sample("leg-arm")
+predictor = PGBIGAdapter(net, "cmu25", mm_per_unit=None if args.model_code else 1.0, fps=None if args.model_code else 25.0)
+reference = Pipeline(predictor=predictor)(clean, horizon=25).forecast
+print(f"PGBIG MPJPE at 1 s, clean input: {mpjpe_1s(reference, future):.1f} mm")
+for name, pre in [("missing = 0", ZeroFill()), ("linear interpolation", LinearInterpolation()),
+                  ("Repairer", Repairer.from_pretrained("cmu25"))]:
+    out = Pipeline(pre=pre, predictor=predictor)(occluded, horizon=25)
+    print(f"{name:>22}: r-ADE {r_ade(out.repaired, clean, ~mask):6.1f} mm, MPJPE at 1 s {mpjpe_1s(out.forecast, future):6.1f} mm")

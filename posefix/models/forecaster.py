@@ -1,0 +1,156 @@
+"""A small learned forecaster of our own: residual MLP blocks over DCT coefficients.
+
+In the spirit of siMLPe (a clean-room design): the observed frames, relative to
+the last one, go to the DCT domain; blocks mix along the coefficient axis and
+along the joint features; a final linear map gives the future frames as
+offsets from the last observed pose. An untrained network predicts zero
+offsets, i.e. it starts as Zero-Velocity. Trained on clean windows only, it
+stands in for a typical frozen model in the benchmark and examples.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from pydantic import BaseModel, Field
+from torch import nn
+
+from posefix import skeletons
+from posefix.errors import PosefixInputError
+
+FORMAT_VERSION = 1
+
+
+def dct_matrix(n: int) -> torch.Tensor:
+    """Orthonormal DCT-II matrix (n, n): coefficients = D @ signal."""
+    k = torch.arange(n, dtype=torch.float64)[:, None]
+    i = torch.arange(n, dtype=torch.float64)[None]
+    d = torch.cos(math.pi * (i + 0.5) * k / n) * math.sqrt(2.0 / n)
+    d[0] /= math.sqrt(2.0)
+    return d.float()
+
+
+class ForecasterConfig(BaseModel):
+    format_version: int = FORMAT_VERSION
+    kind: str = "forecaster"
+    skeleton: str = "cmu25"
+    fps: float = 25.0
+    observed: int = 50
+    future: int = 25
+    width: int = 256
+    depth: int = 4
+    scale_mm: float = Field(100.0, description="offsets are divided by this before the network")
+    weights_sha256: str | None = None
+    training: dict = Field(default_factory=dict)
+
+
+class _Block(nn.Module):
+    def __init__(self, coefficients: int, features: int, width: int):
+        super().__init__()
+        self.norm_t = nn.LayerNorm(features)
+        self.temporal = nn.Linear(coefficients, coefficients)
+        self.norm_f = nn.LayerNorm(features)
+        self.feature = nn.Sequential(nn.Linear(features, width), nn.GELU(), nn.Linear(width, features))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:  # (B, C, F)
+        x = x + self.temporal(self.norm_t(x).transpose(1, 2)).transpose(1, 2)
+        return x + self.feature(self.norm_f(x))
+
+
+class DCTMLPNetwork(nn.Module):
+    def __init__(self, config: ForecasterConfig):
+        super().__init__()
+        features = 3 * skeletons.get(config.skeleton).num_joints
+        self.register_buffer("dct", dct_matrix(config.observed), persistent=False)
+        self.blocks = nn.Sequential(*[_Block(config.observed, features, config.width) for _ in range(config.depth)])
+        self.head = nn.Linear(config.observed, config.future)
+        nn.init.zeros_(self.head.weight)
+        nn.init.zeros_(self.head.bias)
+
+    def forward(self, offsets: torch.Tensor) -> torch.Tensor:
+        """offsets (B, O, F) from the last frame -> future offsets (B, H, F)."""
+        coefficients = self.dct @ offsets
+        return self.head(self.blocks(coefficients).transpose(1, 2)).transpose(1, 2)
+
+
+class MLPForecaster:
+    """A ``Predictor``: reads the last ``observed`` frames, forecasts ``future`` at a time."""
+
+    name = "mlp"
+
+    def __init__(self, config: ForecasterConfig, network: nn.Module | None = None):
+        self.config = config
+        self.skeleton, self.fps, self.observed_frames = config.skeleton, config.fps, config.observed
+        self.network = network if network is not None else DCTMLPNetwork(config)
+        self.network.eval()
+
+    @classmethod
+    def from_pretrained(cls, name_or_path: str = "cmu25", **kwargs) -> "MLPForecaster":
+        from posefix.hub import load_pretrained
+
+        return load_pretrained(name_or_path, expected_kind="forecaster", **kwargs)
+
+    def save_pretrained(self, path, card: str | None = None):
+        from posefix.hub import save_pretrained
+
+        return save_pretrained(self, path, card=card)
+
+    def forward_offsets(self, observed: torch.Tensor) -> torch.Tensor:
+        """(B, O, J, 3) mm -> (B, future, J, 3) mm, differentiable (for training)."""
+        b, o, j, _ = observed.shape
+        last = observed[:, -1:]
+        offsets = ((observed - last) / self.config.scale_mm).reshape(b, o, j * 3)
+        future = self.network(offsets).reshape(b, -1, j, 3) * self.config.scale_mm
+        return last + future
+
+    def predict(self, observed: torch.Tensor, horizon: int) -> torch.Tensor:
+        if observed.shape[1] < self.observed_frames:
+            raise PosefixInputError(f"the forecaster reads {self.observed_frames} observed frames, got {observed.shape[1]}")
+        history = observed[:, -self.observed_frames:].float()
+        pieces, produced = [], 0
+        with torch.inference_mode():
+            while produced < horizon:  # longer horizons: feed the forecast back
+                step = self.forward_offsets(history)
+                pieces.append(step)
+                produced += step.shape[1]
+                history = torch.cat([history, step], dim=1)[:, -self.observed_frames:]
+        return torch.cat(pieces, dim=1)[:, :horizon].to(observed.dtype)
+
+
+def pretrained_mlp(skeleton: str = "cmu25", fps: float = 25.0) -> MLPForecaster:
+    """Factory for ``--predictor mlp``: the shipped forecaster for ``skeleton``."""
+    model = MLPForecaster.from_pretrained(skeleton)
+    if abs(model.fps - fps) > 1e-6:
+        raise PosefixInputError(f"the shipped forecaster runs at {model.fps} fps; the input is at {fps} fps")
+    return model
+
+
+def train_forecaster(windows: np.ndarray, config: ForecasterConfig, *, iterations: int, batch_size: int = 64,
+                     lr: float = 1e-3, seed: int = 0, mirror_perm: np.ndarray | None = None, on_step=None) -> MLPForecaster:
+    """Fit on clean (N, observed + future, J, 3) mm windows with the mean per-joint error as loss."""
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    model = MLPForecaster(config)
+    network = model.network.train()
+    optimizer = torch.optim.AdamW(network.parameters(), lr=lr, weight_decay=1e-4)
+    for step in range(iterations):
+        for group in optimizer.param_groups:
+            group["lr"] = lr * 0.5 * (1 + math.cos(math.pi * step / iterations))
+        batch = windows[rng.integers(0, len(windows), batch_size)].copy()
+        if mirror_perm is not None:
+            flip = rng.random(batch_size) < 0.5
+            mirrored = batch[flip][:, :, mirror_perm]
+            mirrored[..., 0] *= -1
+            batch[flip] = mirrored
+        batch = torch.from_numpy(batch)
+        pred = model.forward_offsets(batch[:, : config.observed])
+        loss = torch.linalg.norm(pred - batch[:, config.observed:], dim=-1).mean()
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        if on_step:
+            on_step(step, loss.item())
+    network.eval()
+    return model

@@ -1,0 +1,61 @@
+"""Train the small DCT + MLP forecaster on clean P1 windows of the train split (50 observed + 25 future)."""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from pathlib import Path
+
+import torch
+from pydantic import BaseModel, Field
+
+from posefix import skeletons
+from posefix.io.dataset import find_data_root
+from posefix.models.forecaster import ForecasterConfig, train_forecaster
+from posefix.train.progress import TrainingProgress
+from posefix.train.windows import training_windows
+
+
+class TrainForecasterConfig(BaseModel):
+    data: str | None = Field(None, description="CMU-Mocap folder with train/")
+    out: str = "runs/forecaster"
+    iterations: int = 6000
+    batch_size: int = 64
+    lr: float = 1e-3
+    width: int = 256
+    depth: int = 4
+    stride: int = 2
+    phases: list[float] = [0.0, 0.2, 0.4, 0.6, 0.8]
+    seed: int = 0
+    threads: int | None = None
+
+
+def run(config: TrainForecasterConfig, progress: bool = True) -> Path:
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    started = time.time()
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    windows = training_windows(find_data_root(config.data), length=75, stride=config.stride, phases=config.phases)
+    model_config = ForecasterConfig(width=config.width, depth=config.depth)
+    log = open(out / "train.log", "a")
+    bar = TrainingProgress(config.iterations, enabled=progress, unit=" mm")
+
+    def on_step(step: int, loss: float) -> None:
+        bar.update(1, loss)
+        if (step + 1) % 100 == 0:
+            log.write(json.dumps({"step": step + 1, "loss_mm": loss, "elapsed_s": time.time() - started}) + "\n")
+            log.flush()
+
+    model = train_forecaster(windows, model_config, iterations=config.iterations, batch_size=config.batch_size, lr=config.lr,
+                             seed=config.seed, mirror_perm=skeletons.get("cmu25").mirror_permutation(), on_step=on_step)
+    bar.close()
+    log.close()
+    model.config = model.config.model_copy(update={"training": {
+        "data": "CMU-Mocap train split, clean P1 windows (50 + 25 frames, 25 fps, cmu25), stride "
+                f"{config.stride}, phases {config.phases}, mirrored",
+        "iterations": config.iterations, "batch_size": config.batch_size, "seed": config.seed,
+        "wall_time_s": round(time.time() - started, 1), "machine": f"{platform.machine()}, {torch.get_num_threads()} threads, cpu",
+    }})
+    return model.save_pretrained(out / "final")
