@@ -31,7 +31,8 @@ def main() -> None:
     parser.add_argument("folder", type=Path)
     parser.add_argument("--repair", type=Path, required=True, help="JSON of `posefix bench --task repair`")
     parser.add_argument("--speed", type=Path, required=True, help="JSON of `posefix bench --task speed`")
-    parser.add_argument("--command", required=True, help="the exact training command")
+    parser.add_argument("--command", required=True, help="the exact training command(s)")
+    parser.add_argument("--note", default="", help="anything else about how the weights were made")
     args = parser.parse_args()
 
     config = json.loads((args.folder / "config.json").read_text())
@@ -65,6 +66,7 @@ exactly unless `denoise=True` or a confidence below 1 is given.
 - {training.get('iterations', '?')} steps at batch {training.get('batch_size', '?')}, seed {training.get('seed', '?')},
   {training.get('processes', 1)} process(es); wall time {training.get('wall_time_s', 0) / 60:.1f} min on {training.get('machine', '?')}
 - weights: half precision, sha256 `{config.get('weights_sha256')}`
+{('- ' + args.note) if args.note else ''}
 
 ## Repair benchmark (`posefix bench --task repair`, P1 test windows, {rade[0]['n_windows']} windows)
 

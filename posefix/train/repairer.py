@@ -138,6 +138,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
         ema.load_state_dict({k[4:]: v for k, v in tensors.items() if k.startswith("ema.")})
         optimizer.load_state_dict(_optimizer_state(tensors, meta["optimizer"]))
         start_step = meta["step"]
+        started -= meta.get("elapsed_s", 0.0)  # wall time counts the run before the resume too
         rng = np.random.default_rng([config.seed, rank, start_step])
     if world > 1:
         ddp = torch.nn.parallel.DistributedDataParallel(network)
@@ -172,7 +173,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
                 with open(log_path, "a") as log:
                     log.write(json.dumps({"step": step + 1, "loss": running, "lr": lr, "elapsed_s": time.time() - started}) + "\n")
             if (step + 1) % config.checkpoint_every == 0 or step + 1 == config.iterations:
-                _save_checkpoint(checkpoint, network, ema, optimizer, step + 1)
+                _save_checkpoint(checkpoint, network, ema, optimizer, step + 1, time.time() - started)
     bar.close()
     if world > 1:
         # Every process records a digest of its weights: data parallelism must keep them identical.
@@ -202,7 +203,7 @@ def _digest(network) -> str:
     return digest.hexdigest()
 
 
-def _save_checkpoint(path: Path, network, ema, optimizer, step: int) -> None:
+def _save_checkpoint(path: Path, network, ema, optimizer, step: int, elapsed_s: float) -> None:
     tensors = {f"net.{k}": v for k, v in network.state_dict().items()}
     tensors.update({f"ema.{k}": v for k, v in ema.state_dict().items()})
     state = optimizer.state_dict()
@@ -215,7 +216,7 @@ def _save_checkpoint(path: Path, network, ema, optimizer, step: int) -> None:
                 layout["state"][str(index)][name] = "tensor"
             else:
                 layout["state"][str(index)][name] = value
-    save_state(path, tensors, {"step": step, "optimizer": layout})
+    save_state(path, tensors, {"step": step, "elapsed_s": elapsed_s, "optimizer": layout})
 
 
 def _optimizer_state(tensors: dict, layout: dict) -> dict:
