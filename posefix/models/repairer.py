@@ -1,10 +1,12 @@
 """The Repairer: conditional diffusion over observed frames that fills missing joints.
 
 The diffused quantity is the correction to a first guess (linear interpolation
-of the observed joints), in units of ``residual_scale`` mm. The network sees
-the noisy correction, the guess, the mask and the confidence, and predicts v;
-an untrained network returns the guess unchanged. Observed joints are kept
-exactly unless ``denoise=True`` (or a confidence below 1 lets them move).
+of the observed joints), divided by the correction's typical size for the span
+of each gap (so a one-frame gap and a ten-frame gap both have unit-sized
+targets). The network sees the noisy correction, the guess, the mask and the
+confidence, and predicts v; an untrained network returns the guess unchanged.
+Observed joints are kept exactly unless ``denoise=True`` (or a confidence
+below 1 lets them move).
 """
 
 from __future__ import annotations
