@@ -11,7 +11,6 @@ import argparse
 import sys
 from types import SimpleNamespace
 
-import torch
 from _common import mpjpe_1s, occluded_sample
 from _standins import MultiStageModelStandIn
 

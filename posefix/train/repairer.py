@@ -19,7 +19,7 @@ import torch
 import torch.distributed as dist
 from pydantic import BaseModel, Field
 
-from posefix.diffusion import CosineSchedule, NetworkConfig, build_network
+from posefix.diffusion import CosineSchedule, NetworkConfig
 from posefix.hub import load_state, save_state
 from posefix.io.dataset import find_data_root
 from posefix.baselines import interpolation_span
