@@ -6,7 +6,6 @@ import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from rich.console import Console
 from rich.table import Table
 
 from posefix.io.atomic import atomic_write_text
@@ -41,9 +40,3 @@ def pivot_table(records: list[Record], title: str, rows: str, columns: str, fmt:
     for row in row_keys:
         table.add_row(str(row), *[fmt.format(cells[(row, c)]) if (row, c) in cells else "-" for c in column_keys])
     return table
-
-
-def print_tables(tables: list[Table], console: Console | None = None) -> None:
-    console = console or Console()
-    for table in tables:
-        console.print(table)
