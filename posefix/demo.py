@@ -59,11 +59,10 @@ def run_demo(output: Path, *, pattern: str = "leg-arm", seed: int = 0, console: 
     table.add_row(*clean_row)
     results = {}
     for name, stage in _repairers(console).items():
-        row = [name]
+        repaired = stage.repair(corrupted.positions, corrupted.mask).positions  # once, for both predictors
+        row = [name, f"{r_ade(repaired, clean_past, ~corrupted.mask):.1f}"]
         for predictor in (ZeroVelocity(), ConstantVelocity()):
-            out = Pipeline(pre=stage, predictor=predictor)(corrupted.positions, corrupted.mask, horizon=len(future))
-            if len(row) == 1:
-                row.append(f"{r_ade(out.repaired, clean_past, ~corrupted.mask):.1f}")
+            out = Pipeline(predictor=predictor)(repaired, horizon=len(future))
             row.append(f"{mpjpe_at(out.forecast[None], future[None])[1000]:.1f}")
             results[(name, predictor.name)] = out
         table.add_row(*row)

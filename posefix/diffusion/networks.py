@@ -58,6 +58,22 @@ class _Modulated(nn.Module):
         return x + self.branch(self.norm(x) * (1 + scale) + shift)
 
 
+def _step_mlp() -> nn.Module:
+    return nn.Sequential(nn.Linear(STEP_DIM, STEP_DIM), nn.SiLU(), nn.Linear(STEP_DIM, STEP_DIM))
+
+
+def _feature_mlp(width: int, expansion: int) -> nn.Module:
+    return nn.Sequential(nn.Linear(width, width * expansion), nn.GELU(), nn.Linear(width * expansion, width))
+
+
+def _zero_linear(width: int, out: int) -> nn.Linear:
+    """Zero output layer: an untrained network predicts v = 0, i.e. it keeps the first guess."""
+    layer = nn.Linear(width, out)
+    nn.init.zeros_(layer.weight)
+    nn.init.zeros_(layer.bias)
+    return layer
+
+
 class _JointMix(nn.Module):
     """MLP across the joint axis of (B, J, D) tokens."""
 
@@ -76,15 +92,11 @@ class MixerDenoiser(nn.Module):
         d, t, j = config.width, config.frames, config.joints
         self.embed = nn.Linear(t * IN_CHANNELS, d)
         self.joint_embedding = nn.Parameter(torch.zeros(j, d))
-        self.step_mlp = nn.Sequential(nn.Linear(STEP_DIM, STEP_DIM), nn.SiLU(), nn.Linear(STEP_DIM, STEP_DIM))
-        mlp = lambda: nn.Sequential(nn.Linear(d, d * config.expansion), nn.GELU(), nn.Linear(d * config.expansion, d))  # noqa: E731
-        self.temporal = nn.ModuleList(_Modulated(d, mlp(), STEP_DIM) for _ in range(config.depth))
+        self.step_mlp = _step_mlp()
+        self.temporal = nn.ModuleList(_Modulated(d, _feature_mlp(d, config.expansion), STEP_DIM) for _ in range(config.depth))
         self.spatial = nn.ModuleList(_Modulated(d, _JointMix(j, config.expansion), STEP_DIM) for _ in range(config.depth))
         self.out_norm = nn.LayerNorm(d)
-        self.out = nn.Linear(d, t * 3)
-        # Zero output: an untrained network predicts v = 0, i.e. it keeps the first guess.
-        nn.init.zeros_(self.out.weight)
-        nn.init.zeros_(self.out.bias)
+        self.out = _zero_linear(d, t * 3)
 
     def forward(self, inputs: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         """inputs (B, T, J, 8), t (B,) -> v (B, T, J, 3)."""
@@ -117,14 +129,11 @@ class FrameDenoiser(nn.Module):
         d, t, j = config.width, config.frames, config.joints
         self.embed = nn.Linear(j * IN_CHANNELS, d)
         self.frame_embedding = nn.Parameter(torch.randn(t, d) * 0.02)
-        self.step_mlp = nn.Sequential(nn.Linear(STEP_DIM, STEP_DIM), nn.SiLU(), nn.Linear(STEP_DIM, STEP_DIM))
-        mlp = lambda: nn.Sequential(nn.Linear(d, d * config.expansion), nn.GELU(), nn.Linear(d * config.expansion, d))  # noqa: E731
+        self.step_mlp = _step_mlp()
         self.temporal = nn.ModuleList(_Modulated(d, _TemporalAttention(d, config.heads), STEP_DIM) for _ in range(config.depth))
-        self.spatial = nn.ModuleList(_Modulated(d, mlp(), STEP_DIM) for _ in range(config.depth))
+        self.spatial = nn.ModuleList(_Modulated(d, _feature_mlp(d, config.expansion), STEP_DIM) for _ in range(config.depth))
         self.out_norm = nn.LayerNorm(d)
-        self.out = nn.Linear(d, j * 3)
-        nn.init.zeros_(self.out.weight)
-        nn.init.zeros_(self.out.bias)
+        self.out = _zero_linear(d, j * 3)
 
     def forward(self, inputs: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         b, frames, joints, _ = inputs.shape
