@@ -36,11 +36,12 @@ BUILTIN = {
     "zero-velocity": "posefix.adapters.baselines:ZeroVelocity",
     "constant-velocity": "posefix.adapters.baselines:ConstantVelocity",
     "mlp": "posefix.models.forecaster:pretrained_mlp",
+    "tcd": "posefix.models.tcd:pretrained_tcd",
 }
 
 
 def load_predictor(spec: str, *, skeleton: str = "cmu25", fps: float = 25.0):
-    """A predictor from a built-in name (``zero-velocity``, ``constant-velocity``, ``mlp``) or ``MODULE:FACTORY``.
+    """A predictor from a built-in name (``zero-velocity``, ``constant-velocity``, ``mlp``, ``tcd``) or ``MODULE:FACTORY``.
 
     A factory is called with no arguments and must return an object that
     honours the ``Predictor`` protocol.

@@ -12,7 +12,7 @@ from posefix.baselines import LinearInterpolation, PCACompletion
 from posefix.dropin import dropin
 from posefix.errors import PosefixError, PosefixInputError, PosefixWeightsError
 from posefix.io import load, read_expmap, save
-from posefix.models import Repairer
+from posefix.models import TCD, Refiner, Repairer
 from posefix.pipeline import Pipeline, PipelineResult
 from posefix.sequence import Sequence
 from posefix.stages import Predictor, RefineStage, RepairResult, RepairStage
@@ -21,6 +21,6 @@ __version__ = "0.1.0"
 
 __all__ = [
     "LinearInterpolation", "PCACompletion", "Pipeline", "PipelineResult", "PosefixError", "PosefixInputError",
-    "PosefixWeightsError", "Predictor", "RefineStage", "Repairer", "RepairResult", "RepairStage", "Sequence",
+    "PosefixWeightsError", "Predictor", "RefineStage", "Refiner", "Repairer", "RepairResult", "RepairStage", "Sequence", "TCD",
     "adapters", "dropin", "load", "read_expmap", "save",
 ]

@@ -128,30 +128,36 @@ def repair(
 @app.command()
 def predict(
     source: Path = typer.Argument(..., help="Observed sequence .npz (the last frames are used)."),
-    predictor: str = typer.Option("zero-velocity", help="zero-velocity, constant-velocity, or MODULE:FACTORY returning a Predictor."),
+    predictor: str = typer.Option("zero-velocity", help="tcd, mlp, zero-velocity, constant-velocity, or MODULE:FACTORY returning a Predictor."),
     horizon: int = typer.Option(25, help="Future frames to forecast."),
     repair_first: bool = typer.Option(False, "--repair", help="Repair missing joints with the shipped Repairer first."),
+    refine: bool = typer.Option(False, "--refine", help="Refine the forecast with the shipped Refiner."),
     model: str = typer.Option("cmu25", "--model", help="Repairer to use with --repair."),
+    refiner: str = typer.Option("cmu25", "--refiner", help="Refiner to use with --refine (name or folder)."),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output .npz (default: SOURCE.forecast.npz)."),
 ):
-    """Forecast future frames with any predictor, optionally repairing the observation first.
+    """Forecast future frames with any predictor, optionally repairing the observation first and
+    refining the forecast after.
 
-    Writes 'positions' (the observation the predictor saw), 'observed_mask'
-    and 'forecast' (horizon, J, 3) in mm.
+    Writes 'positions' (the observation the predictor saw), 'observed_mask',
+    'forecast' (horizon, J, 3) in mm and, with --refine, 'refined'.
     """
     from posefix.adapters import load_predictor
     from posefix.io import load, save
+    from posefix.models import Refiner
     from posefix.pipeline import Pipeline
 
     sequence = load(source)
     forecaster = load_predictor(predictor, skeleton=sequence.skeleton, fps=sequence.fps)
     pre = _repair_stage(RepairMethod.repairer, model) if repair_first else None
-    result = Pipeline(pre=pre, predictor=forecaster)(sequence, horizon=horizon)
+    post = Refiner.from_pretrained(refiner) if refine else None
+    result = Pipeline(pre=pre, predictor=forecaster, post=post)(sequence, horizon=horizon)
     output = output or _default_output(source, "forecast")
+    extra = {} if result.refined is None else {"refined": result.refined}
     save(output, sequence.with_positions(result.repaired, np.ones_like(sequence.mask)), source=source,
-         observed_mask=sequence.mask, forecast=result.forecast)
+         observed_mask=sequence.mask, forecast=result.forecast, **extra)
     timings = ", ".join(f"{k} {v * 1000:.1f} ms" for k, v in result.timings.items())
-    console.print(f"wrote {output}: {horizon} frames from {predictor} ({timings})")
+    console.print(f"wrote {output}: {horizon} frames from {predictor}{' refined' if refine else ''} ({timings})")
 
 
 @app.command()
@@ -185,11 +191,14 @@ class Task(str, Enum):
 @app.command()
 def bench(
     protocol: str = typer.Option("cmu25@25fps", help="Benchmark protocol (see PROTOCOLS.md): cmu25@25fps."),
-    task: Task = typer.Option(Task.repair, help="repair: r-ADE per corruption; forecast: MPJPE per horizon of the baselines; "
-                              "pipeline: one --predictor raw / repaired; speed: repair timings versus steps."),
-    predictor: str = typer.Option("mlp", help="With --task pipeline: zero-velocity, constant-velocity, mlp or MODULE:FACTORY."),
+    task: Task = typer.Option(Task.repair, help="repair: r-ADE per corruption; forecast: MPJPE per horizon of every "
+                              "predictor and TCD, raw / repaired / repaired and refined; pipeline: the same for one "
+                              "--predictor; speed: repair timings versus steps."),
+    predictor: str = typer.Option("mlp", help="With --task pipeline: zero-velocity, constant-velocity, mlp, tcd or MODULE:FACTORY."),
     data: Optional[Path] = typer.Option(None, help="CMU-Mocap folder with test/ (default ../shared/data/cmu_mocap)."),
     model: str = typer.Option("cmu25", help="Repairer to evaluate beside the baselines ('none' for baselines only)."),
+    refiner: str = typer.Option("cmu25", help="With forecast/pipeline: the Refiner behind each predictor ('none' to skip)."),
+    tcd: str = typer.Option("cmu25", help="With --task forecast: the TCD forecaster to evaluate ('none' to skip)."),
     samples: int = typer.Option(5, help="Repairer samples: deployable = their mean; the oracle row picks the best."),
     steps: Optional[int] = typer.Option(None, help="Repairer sampler steps (default: the model's)."),
     json_path: Optional[Path] = typer.Option(None, "--json", help="Also write every record as JSON here."),
@@ -223,17 +232,23 @@ def bench(
             from posefix.adapters import ConstantVelocity, ZeroVelocity, load_predictor
             from posefix.baselines import ZeroFill
             from posefix.bench.forecast import run_forecast_bench
+            from posefix.models import TCD, Refiner
 
+            post = None if refiner == "none" else Refiner.from_pretrained(refiner)
+            forecaster = None
             if task == Task.forecast:
-                predictors = {"zero-velocity": ZeroVelocity(), "constant-velocity": ConstantVelocity()}
-                repairs = {"linear-interp": LinearInterpolation(), "pca": PCACompletion()}
+                predictors = {"zero-velocity": ZeroVelocity(), "constant-velocity": ConstantVelocity(),
+                              "mlp": load_predictor("mlp")}
+                repairs = {ZeroFill.name: ZeroFill(), "linear-interp": LinearInterpolation(), "pca": PCACompletion()}
+                forecaster = None if tcd == "none" else TCD.from_pretrained(tcd)
             else:
                 predictors = {predictor: load_predictor(predictor, skeleton=windows.skeleton, fps=windows.fps)}
                 repairs = {ZeroFill.name: ZeroFill(), "linear-interp": LinearInterpolation()}
             if repairer is not None:
                 repairs["repairer"] = repairer
             bar = progress.add_task("forecast", total=len(PATTERNS) + 1)
-            records = run_forecast_bench(windows, predictors, repairs, seed=seed, on_progress=lambda: progress.advance(bar))
+            records = run_forecast_bench(windows, predictors, repairs, refiner=post, tcd=forecaster, seed=seed,
+                                         on_progress=lambda: progress.advance(bar))
             tables = report.forecast_tables(records)
         else:
             from posefix.bench.speed import run_speed_bench
@@ -267,6 +282,9 @@ def train_repairer_command(
     stride: int = typer.Option(2, help="Frames between training windows."),
     phase: list[float] = typer.Option([0.0, 0.2, 0.4, 0.6, 0.8], help="Resampling phase offsets (augmentation); repeat the option."),
     checkpoint_every: int = typer.Option(500, help="Steps between checkpoints."),
+    window: int = typer.Option(50, help="Frames per training window."),
+    future_frames: int = typer.Option(0, help="Trailing frames always hidden: a block that forecasts them (TCD's short-term block uses 5)."),
+    init: Optional[str] = typer.Option(None, help="Start from this Repairer (name or folder); its network settings are kept."),
 ):
     """Train a Repairer on the train split only (P1 windows, every corruption pattern, mirroring).
 
@@ -276,8 +294,67 @@ def train_repairer_command(
 
     config = TrainConfig(data=str(data) if data else None, out=str(out), iterations=iterations, batch_size=batch_size,
                          lr=lr, width=width, depth=depth, seed=seed, device=device, threads=threads, network=network,
-                         stride=stride, phases=phase, checkpoint_every=checkpoint_every)
+                         stride=stride, phases=phase, checkpoint_every=checkpoint_every, window=window,
+                         future_frames=future_frames, init=init)
     final = train_repairer(config, resume=resume)
+    console.print(f"wrote {final}")
+
+
+@train_app.command("refiner")
+def train_refiner_command(
+    data: Optional[Path] = typer.Option(None, help="CMU-Mocap folder with train/ (default ../shared/data/cmu_mocap)."),
+    out: Path = typer.Option(Path("runs/refiner"), help="Run folder: checkpoint, log, and final/ with the model."),
+    predictor: Optional[str] = typer.Option(None, help="Fine-tune for this frozen predictor alone (name or MODULE:FACTORY); "
+                                            "without it, train the generic Refiner on the whole forecast family."),
+    init: Optional[str] = typer.Option(None, help="Weights to start from: a Refiner or Repairer (default: cmu25-refiner "
+                                       "with --predictor, else cmu25-repairer)."),
+    iterations: Optional[int] = typer.Option(None, help="Optimiser steps (default 4000, or 1500 when fine-tuning)."),
+    batch_size: int = typer.Option(32, help="Windows per step (per process under torchrun)."),
+    lr: Optional[float] = typer.Option(None, help="Peak learning rate (default 5e-4, or 2e-4 when fine-tuning)."),
+    seed: int = typer.Option(0, help="Seed of batches, corruptions and forecast draws."),
+    device: str = typer.Option("cpu", help="cpu or cuda."),
+    threads: Optional[int] = typer.Option(None, help="Torch threads."),
+    resume: bool = typer.Option(False, "--resume", help="Continue from OUT/checkpoint.safetensors."),
+):
+    """Train the Refiner: it learns to correct forecasts given the observation.
+
+    The generic Refiner sees forecasts from a family (zero / constant / damped
+    velocity, perturbed and time-warped ground truth, the shipped MLP); with
+    --predictor it is fine-tuned on one frozen predictor's forecasts.
+    """
+    from posefix.train.refiner import TrainRefinerConfig, train_refiner
+
+    tuning = predictor is not None
+    config = TrainRefinerConfig(data=str(data) if data else None, out=str(out), predictor=predictor,
+                                init=init or ("cmu25-refiner" if tuning else "cmu25-repairer"),
+                                iterations=iterations or (1500 if tuning else 4000), batch_size=batch_size,
+                                lr=lr or (2e-4 if tuning else 5e-4), warmup=100 if tuning else 300, seed=seed,
+                                device=device, threads=threads)
+    final = train_refiner(config, resume=resume)
+    console.print(f"wrote {final}")
+
+
+@train_app.command("tcd")
+def train_tcd_command(
+    data: Optional[Path] = typer.Option(None, help="CMU-Mocap folder with train/ (default ../shared/data/cmu_mocap)."),
+    out: Path = typer.Option(Path("runs/tcd"), help="Run folder: short/, long/ and final/ with the joined model."),
+    short: Optional[Path] = typer.Option(None, help="An already trained short-term block (skips its training)."),
+    short_iterations: int = typer.Option(3000, help="Steps of the short-term block."),
+    long_iterations: int = typer.Option(3000, help="Steps of the long-term block."),
+    seed: int = typer.Option(0, help="Seed."),
+    device: str = typer.Option("cpu", help="cpu or cuda."),
+    threads: Optional[int] = typer.Option(None, help="Torch threads."),
+    resume: bool = typer.Option(False, "--resume", help="Continue each block from its checkpoint."),
+):
+    """Train TCD: the short-term block (repairs the observation, predicts 5 frames), then the long-term
+    block (all 25 frames from the observation and the short-term forecast); both start from the
+    shipped Repairer and see every corruption pattern."""
+    from posefix.train.tcd import TrainTCDConfig, train_tcd
+
+    config = TrainTCDConfig(data=str(data) if data else None, out=str(out), short=str(short) if short else None,
+                            short_iterations=short_iterations, long_iterations=long_iterations, seed=seed, device=device,
+                            threads=threads)
+    final = train_tcd(config, resume=resume)
     console.print(f"wrote {final}")
 
 

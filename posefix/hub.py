@@ -29,9 +29,12 @@ CARD = "CARD.md"
 
 def _model_classes():
     from posefix.models.forecaster import ForecasterConfig, MLPForecaster
+    from posefix.models.refiner import Refiner, RefinerConfig
     from posefix.models.repairer import FORMAT_VERSION, Repairer, RepairerConfig
+    from posefix.models.tcd import TCD, TCDConfig
 
-    return {"repairer": (Repairer, RepairerConfig), "forecaster": (MLPForecaster, ForecasterConfig)}, FORMAT_VERSION
+    return {"repairer": (Repairer, RepairerConfig), "forecaster": (MLPForecaster, ForecasterConfig),
+            "refiner": (Refiner, RefinerConfig), "tcd": (TCD, TCDConfig)}, FORMAT_VERSION
 
 
 def pretrained_root() -> Path:

@@ -1,4 +1,13 @@
-"""The forecasting benchmark: predictors on clean and corrupted observations, with each repair stage."""
+"""The forecasting benchmark: predictors on clean and corrupted observations, with each repair stage,
+with and without a Refiner after them, and TCD reading corrupted observations itself.
+
+Rows for a corruption follow the paper's tables: the predictor on the raw
+observation (``raw (missing = 0) + P``; TCD reads the mask itself), after a
+repair stage (``repairer + P``, Pre+), and after the Repairer with the
+Refiner behind the predictor (``repairer + P + refiner``, Pre+Post).
+Stochastic rows are the mean of their samples; oracle best-of-N rows are
+labelled and kept apart.
+"""
 
 from __future__ import annotations
 
@@ -14,10 +23,43 @@ from posefix.corrupt import PATTERNS
 from posefix.metrics import HORIZON_MS, mpjpe_at
 from posefix.stages import Predictor, RepairStage
 
+REFINED_WITH = "repairer"  # the repair stage the Pre+Post rows use
+
 
 def _forecast(predictor: Predictor, past: np.ndarray, horizon: int) -> np.ndarray:
     context = torch.from_numpy(np.ascontiguousarray(past[:, -predictor.observed_frames:], dtype=np.float32))
     return predictor.predict(context, horizon).detach().cpu().numpy()
+
+
+def _oracle(samples: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Per window, the sample with the lowest mean error over the horizon (needs the ground truth)."""
+    errors = np.linalg.norm(samples - target[None], axis=-1).mean(axis=(2, 3))  # (S, B)
+    return samples[errors.argmin(axis=0), np.arange(samples.shape[1])]
+
+
+class _Scorer:
+    def __init__(self, windows: WindowSet):
+        self.windows, self.records = windows, []
+        self.common = dict(n_windows=len(windows.past), task="forecast", protocol=windows.protocol)
+
+    def add(self, condition: str, label: str, forecast: np.ndarray, stages: dict[str, float], samples=None) -> None:
+        w = self.windows
+        for ms, value in mpjpe_at(forecast, w.target, w.fps, HORIZON_MS).items():
+            self.records.append(Record(label, condition, f"{ms} ms", value, seconds=sum(stages.values()), **self.common))
+        if samples is not None and len(samples) > 1:
+            kind = f"oracle best-of-{len(samples)}"
+            for ms, value in mpjpe_at(_oracle(samples, w.target), w.target, w.fps, HORIZON_MS).items():
+                self.records.append(Record(f"{label} {kind}", condition, f"{ms} ms", value, seconds=sum(stages.values()),
+                                           kind=kind, **self.common))
+        for stage, seconds in stages.items():
+            self.records.append(Record(label, condition, f"{stage} ms/window", 1000 * seconds / len(w.past), seconds=seconds,
+                                       kind="timing", **self.common))
+
+
+def _timed(fn, *args, **kwargs):
+    start = time.perf_counter()
+    out = fn(*args, **kwargs)
+    return out, time.perf_counter() - start
 
 
 def run_forecast_bench(
@@ -25,32 +67,44 @@ def run_forecast_bench(
     predictors: dict[str, Predictor],
     repairs: dict[str, RepairStage],
     *,
+    refiner=None,
+    tcd=None,
     patterns=PATTERNS,
     seed: int = 0,
     on_progress=None,
 ) -> list[Record]:
-    """MPJPE at the eight horizons for: clean input, and each corruption repaired by each repair stage."""
-    past, target = windows.past, windows.target
-    records: list[Record] = []
-    common = dict(n_windows=len(past), task="forecast", protocol=windows.protocol)
+    """MPJPE at the eight horizons for clean input and each corruption (see the module docstring)."""
+    scorer = _Scorer(windows)
+    horizon = windows.future
 
-    def score(condition: str, label: str, observed: np.ndarray, repair_seconds: float) -> None:
+    def predict_all(condition: str, prefix: str, observed: np.ndarray, repair_seconds: float, refine: bool) -> None:
         for name, predictor in predictors.items():
-            start = time.perf_counter()
-            forecast = _forecast(predictor, observed, windows.future)
-            seconds = repair_seconds + time.perf_counter() - start
-            for ms, value in mpjpe_at(forecast, target, windows.fps, HORIZON_MS).items():
-                records.append(Record(f"{label}{name}", condition, f"{ms} ms", value, seconds=seconds, **common))
+            forecast, seconds = _timed(_forecast, predictor, observed, horizon)
+            stages = {"pre": repair_seconds, "predictor": seconds} if prefix else {"predictor": seconds}
+            scorer.add(condition, f"{prefix}{name}", forecast, stages)
+            if refine and refiner is not None:
+                refined, post = _timed(refiner.refine, observed, forecast, seed=seed)
+                scorer.add(condition, f"{prefix}{name} + refiner", refined.positions, {**stages, "post": post}, refined.samples)
 
-    score("clean", "", past, 0.0)
+    def run_tcd(condition: str, label: str, observed: np.ndarray, mask, repair_seconds: float) -> None:
+        out, seconds = _timed(tcd.forecast, observed, mask, horizon=horizon, seed=seed)
+        stages = {"pre": repair_seconds, "predictor": seconds} if repair_seconds else {"predictor": seconds}
+        scorer.add(condition, label, out.positions, stages, out.samples)
+
+    predict_all("clean", "", windows.past, 0.0, refine=True)
+    if tcd is not None:
+        run_tcd("clean", "tcd", windows.past, None, 0.0)
     if on_progress:
         on_progress()
     for pattern in patterns:
-        observed, mask = corrupt_windows(past, pattern, windows.skeleton, seed)
+        observed, mask = corrupt_windows(windows.past, pattern, windows.skeleton, seed)
+        if tcd is not None:
+            run_tcd(pattern, "tcd (reads the corrupted input)", observed, mask, 0.0)
         for repair_name, repair in repairs.items():
-            start = time.perf_counter()
-            repaired = repair.repair(observed, mask).positions
-            score(pattern, f"{repair_name} + ", repaired, time.perf_counter() - start)
+            result, seconds = _timed(repair.repair, observed, mask)
+            predict_all(pattern, f"{repair_name} + ", result.positions, seconds, refine=repair_name == REFINED_WITH)
+            if tcd is not None and repair_name == REFINED_WITH:
+                run_tcd(pattern, f"{repair_name} + tcd", result.positions, None, seconds)
         if on_progress:
             on_progress()
-    return records
+    return scorer.records

@@ -20,11 +20,16 @@ def repair_tables(records: list[Record]) -> list[Table]:
     return tables
 
 
-def forecast_tables(records: list[Record]) -> list[Table]:
+def forecast_tables(records: list[Record], timing_conditions=("clean", "leg-arm")) -> list[Table]:
     tables = []
-    for condition in dict.fromkeys(r.corruption for r in records):
-        chosen = [r for r in records if r.corruption == condition]
+    scores = [r for r in records if r.kind != "timing"]
+    for condition in dict.fromkeys(r.corruption for r in scores):
+        chosen = [r for r in scores if r.corruption == condition]
         tables.append(pivot_table(chosen, f"MPJPE (mm), input: {condition}", rows="method", columns="metric"))
+    timing = [Record(f"{r.corruption}: {r.method}", r.corruption, r.metric, r.value, r.n_windows, r.seconds)
+              for r in records if r.kind == "timing" and r.corruption in timing_conditions]
+    if timing:
+        tables.append(pivot_table(timing, "ms per window by stage (all windows in one batch)", rows="method", columns="metric"))
     return tables
 
 

@@ -171,6 +171,19 @@ class ReferenceDenoiser(nn.Module):
         return self.out(x).reshape(b, frames, joints, 3)
 
 
+def resize_frames(state: dict[str, torch.Tensor], frames: int) -> dict[str, torch.Tensor]:
+    """A frames network's weights for a window of another length: the per-frame embedding is cut,
+    or extended by repeating its last row (new frames start like the last old one; training
+    tells them apart). Everything else is independent of the window length."""
+    state = dict(state)
+    table = state["frame_embedding"]
+    if frames <= len(table):
+        state["frame_embedding"] = table[:frames].clone()
+    else:
+        state["frame_embedding"] = torch.cat([table, table[-1:].expand(frames - len(table), -1)]).clone()
+    return state
+
+
 def build_network(config: NetworkConfig) -> nn.Module:
     if config.kind == "mixer":
         return MixerDenoiser(config)

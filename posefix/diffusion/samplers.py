@@ -1,7 +1,9 @@
 """Samplers: they drive any denoiser that maps (x_t, t) to a clean estimate x0.
 
 Each sampler only needs the schedule and a callable, so one trained network
-serves every sampler and step count.
+serves every sampler and step count. ``start`` (default: the noisiest step)
+lets the reverse process begin part-way, from a noised input rather than pure
+noise: the Refiner starts from an external forecast that way.
 """
 
 from __future__ import annotations
@@ -24,14 +26,15 @@ class DDPMSampler:
 
     name = "ddpm"
 
-    def __init__(self, schedule: CosineSchedule):
+    def __init__(self, schedule: CosineSchedule, start: int | None = None):
         self.schedule = schedule
+        self.start = _check_start(schedule, start)
 
     def sample(self, denoise: Denoiser, noise: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
         alpha_bar = self.schedule.alpha_bar.float()
         betas = self.schedule.betas.float()
         x = noise
-        for step in reversed(range(self.schedule.num_steps)):
+        for step in reversed(range(self.start + 1)):
             x0 = denoise(x, _batch_t(step, x))
             ab = alpha_bar[step]
             ab_prev = alpha_bar[step - 1] if step > 0 else torch.tensor(1.0)
@@ -50,16 +53,17 @@ class DDIMSampler:
 
     name = "ddim"
 
-    def __init__(self, schedule: CosineSchedule, steps: int = 5, eta: float = 0.0):
+    def __init__(self, schedule: CosineSchedule, steps: int = 5, eta: float = 0.0, start: int | None = None):
         if not 1 <= steps <= schedule.num_steps:
             raise ValueError(f"steps must be between 1 and {schedule.num_steps}, got {steps}")
         self.schedule = schedule
-        self.steps = steps
+        self.start = _check_start(schedule, start)
+        self.steps = min(steps, self.start + 1)
         self.eta = eta
 
     def timesteps(self) -> list[int]:
-        """Evenly spaced steps from the noisiest (T-1) down to 0."""
-        last = self.schedule.num_steps - 1
+        """Evenly spaced steps from ``start`` (by default the noisiest, T-1) down to 0."""
+        last = self.start
         if self.steps == 1:
             return [last]
         return [round(last - i * last / (self.steps - 1)) for i in range(self.steps)]
@@ -81,8 +85,16 @@ class DDIMSampler:
         return x
 
 
-def make_sampler(schedule: CosineSchedule, steps: int | None) -> DDPMSampler | DDIMSampler:
-    """``steps`` None or equal to the schedule's length: DDPM; fewer: DDIM."""
+def _check_start(schedule: CosineSchedule, start: int | None) -> int:
+    if start is None:
+        return schedule.num_steps - 1
+    if not 0 <= start < schedule.num_steps:
+        raise ValueError(f"start must be between 0 and {schedule.num_steps - 1}, got {start}")
+    return int(start)
+
+
+def make_sampler(schedule: CosineSchedule, steps: int | None, start: int | None = None) -> DDPMSampler | DDIMSampler:
+    """``steps`` None or equal to the schedule's length: DDPM; fewer: DDIM. Both begin at ``start``."""
     if steps is None or steps == schedule.num_steps:
-        return DDPMSampler(schedule)
-    return DDIMSampler(schedule, steps)
+        return DDPMSampler(schedule, start)
+    return DDIMSampler(schedule, steps, start=start)

@@ -41,6 +41,7 @@ class RepairerConfig(BaseModel):
     skeleton: str = "cmu25"
     fps: float = 25.0
     window: int = 50
+    future_frames: int = Field(0, description="trailing frames of each window that training always hid (a forecasting block)")
     network: NetworkConfig = NetworkConfig()
     diffusion_steps: int = 50
     schedule_offset: float = 0.008

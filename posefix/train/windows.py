@@ -62,10 +62,15 @@ class RepairBatch:
     confidence: np.ndarray  # (B, T, J): 1 on clean observed joints, NOISY_CONFIDENCE on noisy ones, 0 on missing
 
 
-def repair_batch(clean: np.ndarray, rng: np.random.Generator, skeleton: str) -> RepairBatch:
+def repair_batch(clean: np.ndarray, rng: np.random.Generator, skeleton: str, future_frames: int = 0) -> RepairBatch:
+    """Corrupt each window with a pattern drawn from TRAIN_PATTERNS; the last ``future_frames``
+    frames are always missing (a block that forecasts them, as TCD's short-term block does)."""
     corrupted = [draw_corruption(window, rng, skeleton) for window in clean]
     observed = np.stack([c.positions for c in corrupted])
     mask = np.stack([c.mask for c in corrupted])
+    if future_frames:
+        mask[:, -future_frames:] = False
+        observed[:, -future_frames:] = np.nan
     # A window with nothing observed teaches nothing; observe one frame of it.
     empty = ~mask.any(axis=(1, 2))
     if empty.any():

@@ -1,0 +1,179 @@
+"""The Refiner: moves any external forecast toward realistic motion, given the observation.
+
+The network diffuses the correction to the external forecast over a window of
+observed + future frames (the observation is the condition and is never
+changed), each future frame's correction divided by its typical size at that
+horizon. The forecast is the starting point of the reverse process: sampling
+begins at step ``strength * (T - 1)`` from the forecast noised to that level
+(a zero correction plus noise) and denoises with the observation as
+condition. ``strength=1`` is a forecast of its own that only reads the external
+one as a hint; small strengths stay close to it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from pydantic import BaseModel, Field
+
+from posefix.diffusion import CosineSchedule, NetworkConfig, build_network, make_sampler
+from posefix.errors import PosefixInputError
+from posefix.models.repairer import FORMAT_VERSION
+from posefix.stages import RefineStage
+from posefix.validate import check_positions
+
+
+class RefinerNormalisation(BaseModel):
+    mean_pose: list[list[float]] = Field(description="(J, 3) mean training pose, mm")
+    position_scale: float = Field(description="std of training positions around the mean pose, mm")
+    residual_scale_by_horizon: list[float] = Field(
+        description="RMS (mm, per coordinate) of the training forecasts' error at each future frame")
+
+
+class RefinerConfig(BaseModel):
+    format_version: int = FORMAT_VERSION
+    kind: str = "refiner"
+    skeleton: str = "cmu25"
+    fps: float = 25.0
+    observed: int = 50
+    future: int = 25
+    network: NetworkConfig = NetworkConfig(kind="frames", frames=75)
+    diffusion_steps: int = 50
+    schedule_offset: float = 0.008
+    max_beta: float = 0.5
+    default_strength: float = 0.8
+    default_steps: int = 5
+    default_samples: int = 5
+    normalisation: RefinerNormalisation
+    forecasts: list[str] = Field(default_factory=list, description="the forecasts it was trained to refine")
+    weights_sha256: str | None = None
+    training: dict = Field(default_factory=dict, description="how the weights were made")
+
+
+@dataclass
+class RefineResult:
+    """``positions`` (B, H, J, 3) mm: the mean of the samples; ``samples`` (S, B, H, J, 3)."""
+
+    positions: np.ndarray
+    samples: np.ndarray
+
+
+class Refiner(RefineStage):
+    """Refine a frozen predictor's forecast; the ``post`` stage of ``Pipeline``.
+
+    >>> refiner = Refiner.from_pretrained("cmu25")
+    >>> refined = refiner.refine(observed, forecast).positions   # (B, H, J, 3) mm
+    """
+
+    name = "refiner"
+
+    def __init__(self, config: RefinerConfig, network: torch.nn.Module | None = None):
+        self.config = config
+        self.skeleton, self.fps = config.skeleton, config.fps
+        self.network = network if network is not None else build_network(config.network)
+        self.network.eval()
+        self.schedule = CosineSchedule(config.diffusion_steps, config.schedule_offset, config.max_beta)
+        norm = config.normalisation
+        self._mean_pose = torch.tensor(norm.mean_pose, dtype=torch.float32)
+        self._position_scale = float(norm.position_scale)
+        scale = np.ones(config.observed + config.future, np.float32)
+        scale[config.observed:] = norm.residual_scale_by_horizon
+        self._scale = torch.from_numpy(scale)[None, :, None, None]  # (1, W, 1, 1) mm
+
+    @classmethod
+    def from_pretrained(cls, name_or_path: str = "cmu25", **kwargs) -> "Refiner":
+        from posefix.hub import load_pretrained
+
+        return load_pretrained(name_or_path, expected_kind="refiner", **kwargs)
+
+    def save_pretrained(self, path, card: str | None = None):
+        from posefix.hub import save_pretrained
+
+        return save_pretrained(self, path, card=card)
+
+    # --- the network as a clean-correction estimator (shared with training) ---
+    def window_condition(self, observed: torch.Tensor, forecast: torch.Tensor):
+        """(B, O, J, 3) + (B, F, J, 3) -> guess (B, W, J, 3), mask and confidence (B, W, J)."""
+        guess = torch.cat([observed, forecast], dim=1)
+        mask = torch.zeros(guess.shape[:3], device=guess.device)
+        mask[:, : self.config.observed] = 1.0
+        return guess, mask, mask
+
+    def network_inputs(self, x_t, guess, mask, confidence) -> torch.Tensor:
+        guess_n = (guess - self._mean_pose.to(guess.device)) / self._position_scale
+        return torch.cat([x_t, guess_n, mask[..., None], confidence[..., None]], dim=-1)
+
+    def predict_clean(self, network, x_t, t, guess, mask, confidence) -> torch.Tensor:
+        v = network(self.network_inputs(x_t, guess, mask, confidence), t)
+        a, s = self.schedule.signal_and_noise(t)
+        return a.view(-1, 1, 1, 1) * x_t - s.view(-1, 1, 1, 1) * v
+
+    def start_step(self, strength: float) -> int:
+        return int(round(strength * (self.config.diffusion_steps - 1)))
+
+    @torch.inference_mode()
+    def _sample(self, observed: np.ndarray, forecast: np.ndarray, strength, steps, samples, generator) -> np.ndarray:
+        """One window per row: observed (N, O, J, 3), forecast (N, F, J, 3) -> samples (S, N, F, J, 3)."""
+        obs = torch.from_numpy(observed).repeat(samples, 1, 1, 1)
+        fut = torch.from_numpy(forecast).repeat(samples, 1, 1, 1)
+        guess, mask, confidence = self.window_condition(obs, fut)
+        start = self.start_step(strength)
+        sampler = make_sampler(self.schedule, steps, start=start)
+        # The forecast noised to the start step: its correction (zero) plus noise at that level.
+        _, noise_level = self.schedule.signal_and_noise(torch.tensor([start]))
+        x = noise_level * torch.randn(guess.shape, generator=generator)
+        residual = sampler.sample(lambda x_t, t: self.predict_clean(self.network, x_t, t, guess, mask, confidence), x, generator)
+        out = guess + self._scale * residual
+        future = out[:, self.config.observed:].numpy()
+        return future.reshape((samples,) + forecast.shape)
+
+    # --- public API ---
+    def refine(self, observed, forecast, *, strength: float | None = None, steps: int | None = None,
+               samples: int | None = None, seed: int | None = None) -> RefineResult:
+        """Refine ``forecast`` (B, H, J, 3) given the complete ``observed`` frames (B, O, J, 3), mm,
+        at the model's frame rate; (T, J, 3) arrays work too. Forecasts longer than the model's
+        horizon are refined a chunk at a time, each conditioned on the frames before it."""
+        obs = check_positions(observed, self.skeleton, allow_nan=False, name="observed")
+        fut = check_positions(forecast, self.skeleton, allow_nan=False, name="forecast")
+        single = obs.ndim == 3
+        if single != (fut.ndim == 3):
+            raise PosefixInputError(f"observed {obs.shape} and forecast {fut.shape} must both be batched or both not")
+        if single:
+            obs, fut = obs[None], fut[None]
+        if len(obs) != len(fut):
+            raise PosefixInputError(f"observed has {len(obs)} sequences but forecast has {len(fut)}")
+        strength = self.config.default_strength if strength is None else float(strength)
+        steps = self.config.default_steps if steps is None else int(steps)
+        samples = self.config.default_samples if samples is None else int(samples)
+        if not 0.0 < strength <= 1.0:
+            raise PosefixInputError(f"strength must be in (0, 1], got {strength}")
+        if not 1 <= steps <= self.config.diffusion_steps:
+            raise PosefixInputError(f"steps must be between 1 and {self.config.diffusion_steps}, got {steps}")
+        if samples < 1:
+            raise PosefixInputError(f"samples must be at least 1, got {samples}")
+        generator = torch.Generator().manual_seed(seed) if seed is not None else None
+        context = _last_frames(obs, self.config.observed)
+        pieces = []
+        for begin in range(0, fut.shape[1], self.config.future):
+            chunk = fut[:, begin:begin + self.config.future]
+            padded = _last_frames(chunk[:, ::-1], self.config.future)[:, ::-1]  # a short last chunk is held
+            draws = self._sample(np.ascontiguousarray(context), np.ascontiguousarray(padded), strength, steps, samples,
+                                 generator)[:, :, : chunk.shape[1]]
+            pieces.append(draws)
+            context = _last_frames(np.concatenate([context, draws.mean(axis=0)], axis=1), self.config.observed)
+        draws = np.concatenate(pieces, axis=2).astype(np.float32)
+        result = RefineResult(positions=draws.mean(axis=0), samples=draws)
+        return RefineResult(result.positions[0], result.samples[:, 0]) if single else result
+
+    def refine_batch(self, observed: np.ndarray, forecast: np.ndarray) -> np.ndarray:
+        return self.refine(observed, forecast).positions
+
+
+def _last_frames(frames: np.ndarray, count: int) -> np.ndarray:
+    """The last ``count`` frames of (B, T, J, 3); fewer are padded by holding the first."""
+    if frames.shape[1] >= count:
+        return frames[:, -count:]
+    pad = np.repeat(frames[:, :1], count - frames.shape[1], axis=1)
+    return np.concatenate([pad, frames], axis=1)

@@ -1,0 +1,136 @@
+"""The training loop every diffusion model shares: AdamW with warm-up and cosine decay, gradient
+clipping, an EMA copy of the weights, checkpoints in safetensors, ``--resume``, and data
+parallelism under ``torchrun`` (gloo on CPU, NCCL on GPU; rank 0 writes)."""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import math
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+import torch.distributed as dist
+
+from posefix.hub import load_state, save_state
+from posefix.train.progress import TrainingProgress
+
+# (network to call, numpy rng for batches, torch generator for noise) -> scalar loss
+LossFn = Callable[[torch.nn.Module, np.random.Generator, torch.Generator], torch.Tensor]
+
+
+@dataclass
+class LoopSettings:
+    iterations: int
+    lr: float = 1e-3
+    weight_decay: float = 0.01
+    warmup: int = 300
+    ema: float = 0.999
+    checkpoint_every: int = 500
+    log_every: int = 50
+    seed: int = 0
+
+
+def distributed() -> tuple[int, int]:
+    """(rank, world size); joins the process group when launched by torchrun."""
+    if int(os.environ.get("WORLD_SIZE", "1")) > 1 and not dist.is_initialized():
+        backend = "nccl" if torch.cuda.is_available() and os.environ.get("POSEFIX_BACKEND") != "gloo" else "gloo"
+        dist.init_process_group(backend)
+    if dist.is_initialized():
+        return dist.get_rank(), dist.get_world_size()
+    return 0, 1
+
+
+def training_device(name: str, rank: int) -> torch.device:
+    return torch.device(name if name != "cuda" else f"cuda:{rank % max(torch.cuda.device_count(), 1)}")
+
+
+def fit(network: torch.nn.Module, loss_fn: LossFn, settings: LoopSettings, out: Path, *, resume: bool = False,
+        progress: bool = True, rank: int = 0, world: int = 1, started: float | None = None) -> tuple[torch.nn.Module, float]:
+    """Train ``network`` in place; returns its EMA copy and the wall time in seconds (a resumed run
+    counts the time before the resume too)."""
+    started = time.time() if started is None else started
+    network.train()
+    ema = copy.deepcopy(network).eval()
+    for p in ema.parameters():
+        p.requires_grad_(False)
+    optimizer = torch.optim.AdamW(network.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
+    generator = torch.Generator().manual_seed(settings.seed * 1000 + rank)
+    start_step = 0
+    checkpoint = out / "checkpoint.safetensors"
+    if resume and checkpoint.is_file():
+        tensors, meta = load_state(checkpoint)
+        network.load_state_dict({k[4:]: v for k, v in tensors.items() if k.startswith("net.")})
+        ema.load_state_dict({k[4:]: v for k, v in tensors.items() if k.startswith("ema.")})
+        optimizer.load_state_dict(_optimizer_state(tensors, meta["optimizer"]))
+        start_step = meta["step"]
+        started -= meta.get("elapsed_s", 0.0)
+    rng = np.random.default_rng([settings.seed, rank, start_step])
+    model = torch.nn.parallel.DistributedDataParallel(network) if world > 1 else network
+    out.mkdir(parents=True, exist_ok=True)
+    bar = TrainingProgress(settings.iterations, start_step, progress and rank == 0)
+    running = None
+    for step in range(start_step, settings.iterations):
+        warm = min(1.0, (step + 1) / settings.warmup)
+        lr = settings.lr * warm * 0.5 * (1 + math.cos(math.pi * step / settings.iterations))
+        for group in optimizer.param_groups:
+            group["lr"] = lr
+        loss = loss_fn(model, rng, generator)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(network.parameters(), 1.0)
+        optimizer.step()
+        with torch.no_grad():
+            decay = min(settings.ema, (1 + step) / (10 + step))
+            for e, p in zip(ema.parameters(), network.parameters()):
+                e.lerp_(p, 1 - decay)
+        running = loss.item() if running is None else 0.98 * running + 0.02 * loss.item()
+        if rank == 0:
+            bar.update(1, loss=running)
+            if (step + 1) % settings.log_every == 0:
+                with open(out / "train.log", "a") as log:
+                    log.write(json.dumps({"step": step + 1, "loss": running, "lr": lr, "elapsed_s": time.time() - started}) + "\n")
+            if (step + 1) % settings.checkpoint_every == 0 or step + 1 == settings.iterations:
+                _save_checkpoint(checkpoint, network, ema, optimizer, step + 1, time.time() - started)
+    bar.close()
+    if world > 1:
+        # Every process records a digest of its weights: data parallelism must keep them identical.
+        (out / f"rank{rank}.sha256").write_text(digest(network) + "\n")
+    return ema, time.time() - started
+
+
+def digest(network: torch.nn.Module) -> str:
+    value = hashlib.sha256()
+    for name, tensor in sorted(network.state_dict().items()):
+        value.update(name.encode())
+        value.update(tensor.detach().cpu().contiguous().numpy().tobytes())
+    return value.hexdigest()
+
+
+def _save_checkpoint(path: Path, network, ema, optimizer, step: int, elapsed_s: float) -> None:
+    tensors = {f"net.{k}": v for k, v in network.state_dict().items()}
+    tensors.update({f"ema.{k}": v for k, v in ema.state_dict().items()})
+    state = optimizer.state_dict()
+    layout = {"param_groups": state["param_groups"], "state": {}}
+    for index, values in state["state"].items():
+        layout["state"][str(index)] = {}
+        for name, value in values.items():
+            if torch.is_tensor(value):
+                tensors[f"opt.{index}.{name}"] = value
+                layout["state"][str(index)][name] = "tensor"
+            else:
+                layout["state"][str(index)][name] = value
+    save_state(path, tensors, {"step": step, "elapsed_s": elapsed_s, "optimizer": layout})
+
+
+def _optimizer_state(tensors: dict, layout: dict) -> dict:
+    state = {}
+    for index, values in layout["state"].items():
+        state[int(index)] = {name: tensors[f"opt.{index}.{name}"] if kind == "tensor" else kind for name, kind in values.items()}
+    return {"state": state, "param_groups": layout["param_groups"]}

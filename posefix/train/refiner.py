@@ -1,0 +1,179 @@
+"""Train a Refiner (or TCD's long-term block) on P1 windows of the train split: 50 observed + 25 future.
+
+Each window's observation is clean, or corrupted by a training pattern and
+filled by interpolation (what a repair stage hands on, imperfectly); its
+forecast comes from a source drawn from the family (posefix.train.forecasts).
+The network starts from trained weights: a Repairer's (the inputs mean the
+same; the frame table is extended to the longer window) or, to fine-tune for
+one predictor, a Refiner's.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from pydantic import BaseModel, Field
+
+from posefix.baselines import interpolate_missing
+from posefix.diffusion.networks import resize_frames
+from posefix.errors import PosefixInputError
+from posefix.hub import CONFIG, available
+from posefix.io.dataset import find_data_root
+from posefix.models.refiner import Refiner, RefinerConfig, RefinerNormalisation
+from posefix.models.repairer import Repairer
+from posefix.train.forecasts import FAMILY, GENERIC, draw_forecasts, predictor_forecast
+from posefix.train.loop import LoopSettings, distributed, fit, training_device
+from posefix.train.windows import augment, draw_corruption, training_windows
+
+OBSERVED, FUTURE = 50, 25
+
+
+class TrainRefinerConfig(BaseModel):
+    data: str | None = Field(None, description="CMU-Mocap folder with train/ (default ../shared/data/cmu_mocap)")
+    out: str = "runs/refiner"
+    forecasts: list[str] = Field(list(GENERIC), description="forecast sources (posefix.train.forecasts.FAMILY, 'mlp')")
+    predictor: str | None = Field(None, description="fine-tune on this predictor's forecasts alone (name or MODULE:FACTORY)")
+    init: str = Field("cmu25-repairer", description="weights to start from: a Repairer or a Refiner (name or folder)")
+    iterations: int = 4000
+    batch_size: int = 32
+    lr: float = 5e-4
+    weight_decay: float = 0.01
+    warmup: int = 300
+    ema: float = 0.999
+    corrupted_fraction: float = Field(0.5, description="share of windows whose observation is corrupted then interpolated")
+    stride: int = 2
+    phases: list[float] = [0.0, 0.2, 0.4, 0.6, 0.8]
+    mirror: bool = True
+    seed: int = 0
+    device: str = "cpu"
+    checkpoint_every: int = 500
+    log_every: int = 50
+    threads: int | None = None
+
+
+def _sources(config: TrainRefinerConfig) -> dict:
+    from posefix.adapters.wrap import load_predictor
+
+    if config.predictor:
+        return {config.predictor: predictor_forecast(load_predictor(config.predictor))}
+    sources = {}
+    for name in config.forecasts:
+        if name in FAMILY:
+            sources[name] = FAMILY[name]
+        else:
+            sources[name] = predictor_forecast(load_predictor(name))
+    return sources
+
+
+def _init_kind(init: str) -> str:
+    folder = Path(init)
+    if (folder / CONFIG).is_file():
+        return json.loads((folder / CONFIG).read_text()).get("kind", "?")
+    for entry in available():
+        if init in (entry["name"], entry["skeleton"]) and entry["kind"] in ("refiner", "repairer"):
+            return entry["kind"]
+    raise PosefixInputError(f"--init {init!r}: not a model folder nor a shipped Repairer or Refiner")
+
+
+def observations(clean: np.ndarray, rng: np.random.Generator, fraction: float) -> np.ndarray:
+    """Clean observations, a ``fraction`` of them corrupted and filled by interpolation."""
+    out = clean.copy()
+    for i in np.flatnonzero(rng.random(len(clean)) < fraction):
+        corrupted = draw_corruption(clean[i], rng, "cmu25")
+        if corrupted.mask.any():
+            out[i] = interpolate_missing(corrupted.positions, corrupted.mask)
+    return out.astype(np.float32)
+
+
+def estimate_normalisation(windows: np.ndarray, rng: np.random.Generator, sources, fraction: float, count: int = 2000):
+    mean_pose = windows.mean(axis=(0, 1))
+    position_scale = float(np.sqrt(((windows - mean_pose) ** 2).mean()))
+    pick = windows[rng.choice(len(windows), size=min(count, len(windows)), replace=False)]
+    obs = observations(pick[:, :OBSERVED], rng, fraction)
+    # Per source, the RMS error at each future frame; the table is their geometric mean, so that
+    # neither the worst source (whose corrections would be huge) nor the best (tiny) sets the scale.
+    rms = [np.sqrt(((pick[:, OBSERVED:] - forecast(obs, pick[:, OBSERVED:], rng)) ** 2).mean(axis=(0, 2, 3)))
+           for forecast in sources.values()]
+    typical = np.exp(np.log(np.maximum(np.stack(rms), 1.0)).mean(axis=0))
+    table = np.maximum.accumulate(typical)  # a later frame never needs a smaller correction
+    return RefinerNormalisation(mean_pose=mean_pose.tolist(), position_scale=position_scale,
+                                residual_scale_by_horizon=table.tolist())
+
+
+def loss_on_batch(model: Refiner, network, clean, obs, forecast, generator, device) -> torch.Tensor:
+    """x0-space MSE of the future frames' correction, weighted by clamp(SNR, 1, 5)."""
+    obs_t, forecast_t = torch.from_numpy(obs).to(device), torch.from_numpy(forecast).to(device)
+    guess, mask, confidence = model.window_condition(obs_t, forecast_t)
+    scale = model._scale.to(device)
+    target = torch.zeros_like(guess)
+    target[:, OBSERVED:] = (torch.from_numpy(clean[:, OBSERVED:]).to(device) - forecast_t) / scale[:, OBSERVED:]
+    t = torch.randint(0, model.schedule.num_steps, (len(obs),), generator=generator).to(device)
+    noise = torch.randn(target.shape, generator=generator).to(device)
+    x_t = model.schedule.add_noise(target, noise, t)
+    x0 = model.predict_clean(network, x_t, t, guess, mask, confidence)
+    a, s = model.schedule.signal_and_noise(t)
+    weight = (a**2 / s**2).clamp(1.0, 5.0).view(-1, 1, 1, 1)
+    return (weight * (x0 - target) ** 2)[:, OBSERVED:].mean()
+
+
+def build_refiner(config: TrainRefinerConfig, windows: np.ndarray, sources) -> Refiner:
+    kind = _init_kind(config.init)
+    if kind == "refiner":
+        # Fine-tuning keeps the network and the normalisation it was trained with.
+        source = Refiner.from_pretrained(config.init)
+        return Refiner(source.config.model_copy(update={"forecasts": list(sources), "training": {}}), source.network)
+    source = Repairer.from_pretrained(config.init)
+    net_config = source.config.network.model_copy(update={"frames": OBSERVED + FUTURE})
+    state = source.network.state_dict()
+    if net_config.kind == "frames":
+        state = resize_frames(state, OBSERVED + FUTURE)
+    norm = estimate_normalisation(windows, np.random.default_rng(config.seed), sources, config.corrupted_fraction)
+    model = Refiner(RefinerConfig(network=net_config, normalisation=norm, forecasts=list(sources)))
+    model.network.load_state_dict(state)
+    return model
+
+
+def train_refiner(config: TrainRefinerConfig, *, resume: bool = False, progress: bool = True) -> Path:
+    rank, world = distributed()
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    device = training_device(config.device, rank)
+    out = Path(config.out)
+    torch.manual_seed(config.seed)
+    started = time.time()
+    windows = training_windows(find_data_root(config.data), length=OBSERVED + FUTURE, stride=config.stride, phases=config.phases)
+    sources = _sources(config)
+    model = build_refiner(config, windows, sources)
+    network = model.network.to(device)
+
+    def loss_fn(net, rng, generator):
+        clean = augment(windows[rng.integers(0, len(windows), config.batch_size)], rng, "cmu25", config.mirror)
+        obs = observations(clean[:, :OBSERVED], rng, config.corrupted_fraction)
+        forecast = draw_forecasts(obs, clean[:, OBSERVED:], rng, sources)
+        return loss_on_batch(model, net, clean, obs, forecast, generator, device)
+
+    out.mkdir(parents=True, exist_ok=True)
+    if rank == 0:
+        (out / "train_config.json").write_text(config.model_dump_json(indent=1))
+    settings = LoopSettings(iterations=config.iterations, lr=config.lr, weight_decay=config.weight_decay, warmup=config.warmup,
+                            ema=config.ema, checkpoint_every=config.checkpoint_every, log_every=config.log_every, seed=config.seed)
+    ema, elapsed = fit(network, loss_fn, settings, out, resume=resume, progress=progress, rank=rank, world=world, started=started)
+    if rank == 0:
+        model.network = ema.cpu()
+        model.config = model.config.model_copy(update={"training": {
+            "data": "CMU-Mocap train split (protocol P1: 50 + 25 frames, 25 fps, cmu25)",
+            "forecasts": list(sources), "initialised_from": config.init,
+            "iterations": config.iterations, "batch_size": config.batch_size * world, "processes": world,
+            "wall_time_s": round(elapsed, 1), "machine": f"{platform.machine()}, {torch.get_num_threads()} threads, {device}",
+            "seed": config.seed,
+        }})
+        model.save_pretrained(out / "final")
+    if world > 1:
+        dist.barrier()
+    return out / "final"

@@ -1,0 +1,142 @@
+"""TCD and the Refiner: samplers that start part-way, training a few real steps, the public API, bad input."""
+
+import numpy as np
+import pytest
+import torch
+
+from posefix import Pipeline
+from posefix.adapters import ZeroVelocity
+from posefix.diffusion import CosineSchedule, DDIMSampler, DDPMSampler
+from posefix.errors import PosefixInputError
+from posefix.models import TCD, Refiner
+from posefix.train.forecasts import FAMILY, draw_forecasts
+from posefix.train.refiner import TrainRefinerConfig, train_refiner
+from posefix.train.tcd import TrainTCDConfig, train_tcd
+
+TINY = dict(iterations=3, batch_size=4, stride=50, phases=[0.0], checkpoint_every=3, log_every=1, threads=1)
+
+
+@pytest.fixture(scope="module")
+def tiny_refiner(tmp_path_factory, data_root):
+    out = tmp_path_factory.mktemp("refiner")
+    return train_refiner(TrainRefinerConfig(data=str(data_root), out=str(out), forecasts=["zero-velocity", "perturbed-truth"], **TINY),
+                         progress=False)
+
+
+@pytest.fixture(scope="module")
+def tiny_tcd(tmp_path_factory, data_root):
+    out = tmp_path_factory.mktemp("tcd")
+    config = TrainTCDConfig(data=str(data_root), out=str(out), short_iterations=2, long_iterations=2, batch_size=4, stride=50,
+                            phases=[0.0], threads=1)
+    return TCD.from_pretrained(train_tcd(config, progress=False))
+
+
+@pytest.fixture(scope="module")
+def windows(data_root):
+    from posefix.bench.protocols import p1_windows
+
+    return p1_windows(data_root, task="forecast", quick=True).windows[:3]
+
+
+def test_samplers_can_start_part_way():
+    schedule = CosineSchedule(50)
+    assert DDIMSampler(schedule, 5, start=20).timesteps() == [20, 15, 10, 5, 0]
+    assert DDIMSampler(schedule, 5).timesteps()[0] == 49
+    seen = []
+    DDPMSampler(schedule, start=3).sample(lambda x, t: seen.append(int(t[0])) or x, torch.zeros(1, 2))
+    assert seen == [3, 2, 1, 0]
+    with pytest.raises(ValueError, match="start"):
+        DDIMSampler(schedule, 5, start=50)
+
+
+def test_forecast_family_sources_behave_as_named(windows):
+    rng = np.random.default_rng(0)
+    obs, future = windows[:, :50], windows[:, 50:]
+    assert np.array_equal(FAMILY["zero-velocity"](obs, future, rng), np.repeat(obs[:, -1:], 25, axis=1))
+    velocity = obs[:, -1] - obs[:, -2]
+    np.testing.assert_allclose(FAMILY["constant-velocity"](obs, future, rng)[:, 2], obs[:, -1] + 3 * velocity, atol=1e-3)
+    short = FAMILY["short-term"](obs, future, rng)
+    assert np.array_equal(short[:, 5:], np.repeat(short[:, 4:5], 20, axis=1))  # held after the 5 frames
+    warped = FAMILY["time-warped-truth"](obs, future, rng)
+    assert warped.shape == future.shape and np.isfinite(warped).all()
+    mixed = draw_forecasts(obs, future, rng, {k: FAMILY[k] for k in ("zero-velocity", "perturbed-truth")})
+    assert mixed.shape == future.shape
+
+
+def test_refiner_trains_loads_and_refines(tiny_refiner, windows):
+    refiner = Refiner.from_pretrained(tiny_refiner)
+    assert refiner.config.forecasts == ["zero-velocity", "perturbed-truth"]
+    assert refiner.config.training["iterations"] == 3
+    scale = refiner.config.normalisation.residual_scale_by_horizon
+    assert len(scale) == 25 and scale == sorted(scale) and scale[-1] > 5 * scale[0]
+    obs, future = windows[:, :50], windows[:, 50:]
+    forecast = np.repeat(obs[:, -1:], 25, axis=1)
+    out = refiner.refine(obs, forecast, samples=3, seed=1)
+    assert out.positions.shape == forecast.shape and out.samples.shape == (3,) + forecast.shape
+    np.testing.assert_allclose(out.positions, out.samples.mean(axis=0), atol=1e-3)
+    again = refiner.refine(obs, forecast, samples=3, seed=1)
+    assert np.array_equal(out.positions, again.positions)
+    # A weak strength stays near the forecast; full strength moves further from it.
+    weak = refiner.refine(obs, forecast, strength=0.05, seed=1).positions
+    strong = refiner.refine(obs, forecast, strength=1.0, seed=1).positions
+    assert np.abs(weak - forecast).mean() < np.abs(strong - forecast).mean()
+    # Longer horizons are refined a chunk at a time; one sequence without a batch axis works too.
+    long = refiner.refine(obs[0], np.repeat(obs[0, -1:], 30, axis=0), seed=0)
+    assert long.positions.shape == (30, 25, 3)
+
+
+def test_refiner_is_the_post_stage_of_a_pipeline(tiny_refiner, windows):
+    pipe = Pipeline(predictor=ZeroVelocity(), post=Refiner.from_pretrained(tiny_refiner))
+    out = pipe(windows[0, :50], horizon=25)
+    assert out.refined.shape == (25, 25, 3) and out.final is out.refined
+    assert set(out.timings) == {"predictor", "post"}
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda o, f: (o, f[:, :, :10]), "joints"),
+    (lambda o, f: (o, np.where(np.arange(25)[None, :, None, None] == 3, np.nan, f)), "NaN"),
+    (lambda o, f: (o[:2], f), "sequences"),
+    (lambda o, f: (o[0], f), "both"),
+])
+def test_refiner_refuses_bad_input(tiny_refiner, windows, change, message):
+    refiner = Refiner.from_pretrained(tiny_refiner)
+    obs, forecast = change(windows[:, :50], np.repeat(windows[:, 49:50], 25, axis=1))
+    with pytest.raises(PosefixInputError, match=message):
+        refiner.refine(obs, forecast)
+    with pytest.raises(PosefixInputError, match="strength"):
+        refiner.refine(windows[:, :50], np.repeat(windows[:, 49:50], 25, axis=1), strength=0.0)
+
+
+def test_fine_tuning_starts_from_a_refiner(tiny_refiner, tmp_path, data_root):
+    config = TrainRefinerConfig(data=str(data_root), out=str(tmp_path), predictor="zero-velocity", init=str(tiny_refiner), **TINY)
+    tuned = Refiner.from_pretrained(train_refiner(config, progress=False))
+    base = Refiner.from_pretrained(tiny_refiner)
+    assert tuned.config.forecasts == ["zero-velocity"]
+    assert tuned.config.normalisation == base.config.normalisation  # the scale the network learnt with is kept
+    assert tuned.config.training["initialised_from"] == str(tiny_refiner)
+
+
+def test_tcd_forecasts_from_incomplete_observations(tiny_tcd, windows):
+    obs = windows[:, :50].copy()
+    obs[:, 10:20, 3:8] = np.nan
+    out = tiny_tcd.forecast(obs, horizon=25, samples=2, seed=0)
+    assert out.positions.shape == (3, 25, 25, 3) and out.samples.shape == (2, 3, 25, 25, 3)
+    assert np.isfinite(out.positions).all()
+    # The short-term block repaired the observation and kept the observed joints.
+    seen = ~np.isnan(obs).any(-1)
+    np.testing.assert_allclose(out.repaired[seen], obs[seen], atol=1e-3)
+    assert np.isfinite(out.repaired).all()
+    # Horizons past one pass are forecast autoregressively; short observations are padded.
+    assert tiny_tcd.forecast(obs[0, -20:], horizon=40, samples=1, seed=0).positions.shape == (40, 25, 3)
+    # It is a Predictor.
+    assert tiny_tcd.predict(torch.from_numpy(windows[:, :50]), 25).shape == (3, 25, 25, 3)
+    assert tiny_tcd.config.training["short"]["iterations"] == 2
+
+
+def test_tcd_refuses_bad_input(tiny_tcd, windows):
+    with pytest.raises(PosefixInputError, match="joints"):
+        tiny_tcd.forecast(windows[:, :50, :10])
+    with pytest.raises(PosefixInputError, match="every joint missing"):
+        tiny_tcd.forecast(np.full((50, 25, 3), np.nan, np.float32))
+    with pytest.raises(PosefixInputError, match="horizon"):
+        tiny_tcd.forecast(windows[:, :50], horizon=0)
