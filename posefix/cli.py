@@ -250,6 +250,13 @@ def bench(
             records = run_forecast_bench(windows, predictors, repairs, refiner=post, tcd=forecaster, seed=seed,
                                          on_progress=lambda: progress.advance(bar))
             tables = report.forecast_tables(records)
+            if task == Task.forecast:
+                from posefix.bench.speed import run_forecast_speed_bench
+
+                speed = run_forecast_speed_bench(windows.windows, tcd=forecaster, refiner=post, predictors=predictors,
+                                                 repairer=repairer, repeats=3 if quick else 10)
+                records += speed
+                tables.append(report.pivot_table(speed, "speed at batch 1 (2 threads)", rows="method", columns="metric"))
         else:
             from posefix.bench.speed import run_speed_bench
 

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from posefix.baselines import interpolate_missing
 from posefix.errors import PosefixInputError
 from posefix.sequence import Sequence
 from posefix.stages import Predictor, RefineStage, RepairStage
@@ -78,11 +79,23 @@ class Pipeline:
             conf = None if conf is None else conf[None]
         timings: dict[str, float] = {}
         uncertainty = None
+        forecast = refined = None
+        reads_missing = getattr(self.predictor, "reads_missing", False)
         if self.pre is not None:
             start = time.perf_counter()
             result = self.pre.repair_batch(values, observed, conf)
             timings["pre"] = time.perf_counter() - start
             repaired, uncertainty = result.positions, result.uncertainty
+        elif reads_missing and not observed.all():
+            # A predictor that repairs its own observation (TCD) gets the incomplete one with its mask.
+            start = time.perf_counter()
+            out = self.predictor.forecast(values, observed, horizon=horizon)
+            timings["predictor"] = time.perf_counter() - start
+            forecast = out.positions
+            # Frames before the ones it read are filled by interpolation.
+            repaired = interpolate_missing(values, observed).astype(np.float32)
+            last = min(values.shape[1], out.repaired.shape[1])
+            repaired[:, -last:] = out.repaired[:, -last:]
         else:
             if not observed.all():
                 raise PosefixInputError(
@@ -90,13 +103,13 @@ class Pipeline:
                     "add pre=Repairer.from_pretrained(...) or pre=LinearInterpolation()"
                 )
             repaired = values
-        forecast = refined = None
         if self.predictor is not None:
-            start = time.perf_counter()
-            context = torch.from_numpy(np.ascontiguousarray(repaired[:, -self.predictor.observed_frames:], dtype=np.float32))
-            out = self.predictor.predict(context, horizon)
-            forecast = _check_forecast(out, repaired, horizon, self.predictor)
-            timings["predictor"] = time.perf_counter() - start
+            if forecast is None:
+                start = time.perf_counter()
+                context = torch.from_numpy(np.ascontiguousarray(repaired[:, -self.predictor.observed_frames:], dtype=np.float32))
+                out = self.predictor.predict(context, horizon)
+                forecast = _check_forecast(out, repaired, horizon, self.predictor)
+                timings["predictor"] = time.perf_counter() - start
             if self.post is not None:
                 start = time.perf_counter()
                 refined = np.asarray(self.post.refine_batch(repaired, forecast), dtype=np.float32)

@@ -19,8 +19,9 @@ TINY = dict(iterations=3, batch_size=4, stride=50, phases=[0.0], checkpoint_ever
 @pytest.fixture(scope="module")
 def tiny_refiner(tmp_path_factory, data_root):
     out = tmp_path_factory.mktemp("refiner")
-    return train_refiner(TrainRefinerConfig(data=str(data_root), out=str(out), forecasts=["zero-velocity", "perturbed-truth"], **TINY),
-                         progress=False)
+    config = TrainRefinerConfig(data=str(data_root), out=str(out), forecasts=["zero-velocity", "perturbed-truth"],
+                                strengths=[0.3, 1.0], strength_windows=4, **TINY)
+    return train_refiner(config, progress=False)
 
 
 @pytest.fixture(scope="module")
@@ -67,6 +68,9 @@ def test_refiner_trains_loads_and_refines(tiny_refiner, windows):
     refiner = Refiner.from_pretrained(tiny_refiner)
     assert refiner.config.forecasts == ["zero-velocity", "perturbed-truth"]
     assert refiner.config.training["iterations"] == 3
+    # The default strength is the better of the two tried on train windows.
+    search = refiner.config.training["strength_search"]["mean_error_mm_on_train_windows"]
+    assert refiner.config.default_strength == float(min(search, key=search.get))
     scale = refiner.config.normalisation.residual_scale_by_horizon
     assert len(scale) == 25 and scale == sorted(scale) and scale[-1] > 5 * scale[0]
     obs, future = windows[:, :50], windows[:, 50:]
@@ -108,7 +112,8 @@ def test_refiner_refuses_bad_input(tiny_refiner, windows, change, message):
 
 
 def test_fine_tuning_starts_from_a_refiner(tiny_refiner, tmp_path, data_root):
-    config = TrainRefinerConfig(data=str(data_root), out=str(tmp_path), predictor="zero-velocity", init=str(tiny_refiner), **TINY)
+    config = TrainRefinerConfig(data=str(data_root), out=str(tmp_path), predictor="zero-velocity", init=str(tiny_refiner),
+                                strengths=[], **TINY)
     tuned = Refiner.from_pretrained(train_refiner(config, progress=False))
     base = Refiner.from_pretrained(tiny_refiner)
     assert tuned.config.forecasts == ["zero-velocity"]
@@ -140,3 +145,16 @@ def test_tcd_refuses_bad_input(tiny_tcd, windows):
         tiny_tcd.forecast(np.full((50, 25, 3), np.nan, np.float32))
     with pytest.raises(PosefixInputError, match="horizon"):
         tiny_tcd.forecast(windows[:, :50], horizon=0)
+
+
+def test_pipeline_hands_tcd_the_incomplete_observation(tiny_tcd, tiny_refiner, windows):
+    obs = windows[0, :50].copy()
+    obs[30:, 4:8] = np.nan
+    out = Pipeline(predictor=tiny_tcd, post=Refiner.from_pretrained(tiny_refiner))(obs, horizon=25)
+    assert out.forecast.shape == (25, 25, 3) and out.refined.shape == (25, 25, 3)
+    assert np.isfinite(out.repaired).all()
+    seen = ~np.isnan(obs).any(-1)
+    np.testing.assert_allclose(out.repaired[seen], obs[seen], atol=1e-3)
+    # Without a mask-reading predictor, missing joints still need a repair stage.
+    with pytest.raises(PosefixInputError, match="no repair stage"):
+        Pipeline(predictor=ZeroVelocity())(obs, horizon=25)

@@ -54,3 +54,29 @@ def run_speed_bench(repairer: Repairer, clean: np.ndarray, *, settings=DEFAULT_S
         ref = _time(lambda: reference.repair(observed[0], mask[0], steps=reference.config.diffusion_steps, samples=1, seed=0), 1)
         records.append(Record("reference (paper network, ddpm 50 x 1)", metric="ms/window @ batch 1", value=ref * 1000, seconds=ref, **common))
     return records
+
+
+def run_forecast_speed_bench(windows: np.ndarray, *, tcd=None, refiner=None, predictors=None, repairer=None,
+                             repeats: int = 5, threads: int = 2) -> list[Record]:
+    """ms per forecast at batch 1 (one 50 + 25-frame window, defaults of each model), every stage alone."""
+    torch.set_num_threads(threads)
+    past = windows[0, :50]
+    records = []
+    common = dict(corruption="clean", task="speed", n_windows=1, metric="ms/forecast @ batch 1")
+
+    def add(label: str, fn) -> None:
+        seconds = _time(fn, repeats)
+        records.append(Record(label, value=seconds * 1000, seconds=seconds, **common))
+
+    if repairer is not None:
+        observed, mask = corrupt_windows(windows[:1, :50], "leg-arm", repairer.skeleton)
+        add("repairer (leg-arm, 50 frames)", lambda: repairer.repair(observed[0], mask[0], seed=0))
+    for name, predictor in (predictors or {}).items():
+        add(name, lambda p=predictor: p.predict(torch.from_numpy(past[None]), 25))
+    if tcd is not None:
+        add(f"tcd ({tcd.config.default_samples} samples)", lambda: tcd.forecast(past, horizon=25, seed=0))
+    if refiner is not None:
+        held = np.repeat(past[-1:], 25, axis=0)
+        add(f"refiner ({refiner.config.default_samples} samples, strength {refiner.config.default_strength})",
+            lambda: refiner.refine(past, held, seed=0))
+    return records

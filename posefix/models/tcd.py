@@ -61,6 +61,7 @@ class TCD:
     """
 
     name = "tcd"
+    reads_missing = True  # Pipeline hands it incomplete observations with their mask
 
     def __init__(self, config: TCDConfig, network: torch.nn.ModuleDict | None = None):
         self.config = config

@@ -55,6 +55,9 @@ class TrainRefinerConfig(BaseModel):
     checkpoint_every: int = 500
     log_every: int = 50
     threads: int | None = None
+    strengths: list[float] = Field([0.5, 0.7, 0.85, 1.0], description="default strengths to choose from, on train windows "
+                                   "after training (empty: keep the default)")
+    strength_windows: int = Field(192, description="train windows the strength search uses")
 
 
 def _sources(config: TrainRefinerConfig) -> dict:
@@ -139,6 +142,21 @@ def build_refiner(config: TrainRefinerConfig, windows: np.ndarray, sources) -> R
     return model
 
 
+def choose_strength(model: Refiner, windows: np.ndarray, sources, strengths, rng: np.random.Generator,
+                    count: int = 192) -> tuple[float, dict[float, float]]:
+    """The strength with the lowest mean error of the refined forecasts over the future frames, on
+    ``count`` training windows (never test ones) with their forecasts drawn from ``sources``."""
+    pick = windows[rng.choice(len(windows), size=min(count, len(windows)), replace=False)]
+    obs = observations(pick[:, :OBSERVED], rng, 0.0)
+    errors = {}
+    forecasts = {name: source(obs, pick[:, OBSERVED:], rng) for name, source in sources.items()}
+    for strength in strengths:
+        per_source = [np.linalg.norm(model.refine(obs, f, strength=strength, seed=0).positions - pick[:, OBSERVED:], axis=-1).mean()
+                      for f in forecasts.values()]
+        errors[strength] = float(np.mean(per_source))
+    return min(errors, key=errors.get), errors
+
+
 def train_refiner(config: TrainRefinerConfig, *, resume: bool = False, progress: bool = True) -> Path:
     rank, world = distributed()
     if config.threads:
@@ -173,6 +191,11 @@ def train_refiner(config: TrainRefinerConfig, *, resume: bool = False, progress:
             "wall_time_s": round(elapsed, 1), "machine": f"{platform.machine()}, {torch.get_num_threads()} threads, {device}",
             "seed": config.seed,
         }})
+        if config.strengths:
+            best, errors = choose_strength(model, windows, sources, config.strengths, np.random.default_rng(config.seed + 1),
+                                           count=config.strength_windows)
+            model.config = model.config.model_copy(update={"default_strength": best})
+            model.config.training["strength_search"] = {"mean_error_mm_on_train_windows": {str(k): round(v, 2) for k, v in errors.items()}}
         model.save_pretrained(out / "final")
     if world > 1:
         dist.barrier()

@@ -40,7 +40,7 @@ def train_tcd(config: TrainTCDConfig, *, resume: bool = False, progress: bool = 
         phases=config.phases, seed=config.seed, device=config.device, threads=config.threads,
     ), resume=resume, progress=progress)
     long_path = train_refiner(TrainRefinerConfig(
-        data=config.data, out=str(out / "long"), forecasts=["short-term"], init=config.init,
+        data=config.data, out=str(out / "long"), forecasts=["short-term"], init=config.init, strengths=[],
         iterations=config.long_iterations, lr=config.lr, batch_size=config.batch_size, stride=config.stride,
         phases=config.phases, seed=config.seed, device=config.device, threads=config.threads,
     ), resume=resume, progress=progress)
