@@ -18,9 +18,9 @@ import numpy as np
 import torch
 from pydantic import BaseModel, Field
 
-from posefix.diffusion import CosineSchedule, NetworkConfig, build_network, make_sampler
+from posefix.diffusion import NetworkConfig, build_network, make_sampler
 from posefix.errors import PosefixInputError
-from posefix.models.repairer import FORMAT_VERSION
+from posefix.models.conditional import ConditionalDenoiser, DiffusionModelConfig
 from posefix.stages import RefineStage
 from posefix.validate import check_positions
 
@@ -32,24 +32,14 @@ class RefinerNormalisation(BaseModel):
         description="RMS (mm, per coordinate) of the training forecasts' error at each future frame")
 
 
-class RefinerConfig(BaseModel):
-    format_version: int = FORMAT_VERSION
+class RefinerConfig(DiffusionModelConfig):
     kind: str = "refiner"
-    skeleton: str = "cmu25"
-    fps: float = 25.0
     observed: int = 50
     future: int = 25
     network: NetworkConfig = NetworkConfig(kind="frames", frames=75)
-    diffusion_steps: int = 50
-    schedule_offset: float = 0.008
-    max_beta: float = 0.5
     default_strength: float = 0.8
-    default_steps: int = 5
-    default_samples: int = 5
     normalisation: RefinerNormalisation
     forecasts: list[str] = Field(default_factory=list, description="the forecasts it was trained to refine")
-    weights_sha256: str | None = None
-    training: dict = Field(default_factory=dict, description="how the weights were made")
 
 
 @dataclass
@@ -60,7 +50,7 @@ class RefineResult:
     samples: np.ndarray
 
 
-class Refiner(RefineStage):
+class Refiner(ConditionalDenoiser, RefineStage):
     """Refine a frozen predictor's forecast; the ``post`` stage of ``Pipeline``.
 
     >>> refiner = Refiner.from_pretrained("cmu25")
@@ -74,12 +64,9 @@ class Refiner(RefineStage):
         self.skeleton, self.fps = config.skeleton, config.fps
         self.network = network if network is not None else build_network(config.network)
         self.network.eval()
-        self.schedule = CosineSchedule(config.diffusion_steps, config.schedule_offset, config.max_beta)
-        norm = config.normalisation
-        self._mean_pose = torch.tensor(norm.mean_pose, dtype=torch.float32)
-        self._position_scale = float(norm.position_scale)
+        self._setup_diffusion()
         scale = np.ones(config.observed + config.future, np.float32)
-        scale[config.observed:] = norm.residual_scale_by_horizon
+        scale[config.observed:] = config.normalisation.residual_scale_by_horizon
         self._scale = torch.from_numpy(scale)[None, :, None, None]  # (1, W, 1, 1) mm
 
     @classmethod
@@ -93,22 +80,13 @@ class Refiner(RefineStage):
 
         return save_pretrained(self, path, card=card)
 
-    # --- the network as a clean-correction estimator (shared with training) ---
+    # --- the conditioning window (shared with training) ---
     def window_condition(self, observed: torch.Tensor, forecast: torch.Tensor):
         """(B, O, J, 3) + (B, F, J, 3) -> guess (B, W, J, 3), mask and confidence (B, W, J)."""
         guess = torch.cat([observed, forecast], dim=1)
         mask = torch.zeros(guess.shape[:3], device=guess.device)
         mask[:, : self.config.observed] = 1.0
         return guess, mask, mask
-
-    def network_inputs(self, x_t, guess, mask, confidence) -> torch.Tensor:
-        guess_n = (guess - self._mean_pose.to(guess.device)) / self._position_scale
-        return torch.cat([x_t, guess_n, mask[..., None], confidence[..., None]], dim=-1)
-
-    def predict_clean(self, network, x_t, t, guess, mask, confidence) -> torch.Tensor:
-        v = network(self.network_inputs(x_t, guess, mask, confidence), t)
-        a, s = self.schedule.signal_and_noise(t)
-        return a.view(-1, 1, 1, 1) * x_t - s.view(-1, 1, 1, 1) * v
 
     def start_step(self, strength: float) -> int:
         return int(round(strength * (self.config.diffusion_steps - 1)))
@@ -124,7 +102,7 @@ class Refiner(RefineStage):
         # The forecast noised to the start step: its correction (zero) plus noise at that level.
         _, noise_level = self.schedule.signal_and_noise(torch.tensor([start]))
         x = noise_level * torch.randn(guess.shape, generator=generator)
-        residual = sampler.sample(lambda x_t, t: self.predict_clean(self.network, x_t, t, guess, mask, confidence), x, generator)
+        residual = sampler.sample(lambda x_t, t: self.predict_clean(x_t, t, guess, mask, confidence), x, generator)
         out = guess + self._scale * residual
         future = out[:, self.config.observed:].numpy()
         return future.reshape((samples,) + forecast.shape)

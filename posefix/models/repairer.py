@@ -16,13 +16,13 @@ import torch
 from pydantic import BaseModel, Field
 
 from posefix.baselines import interpolation_span, interpolate_missing
-from posefix.diffusion import CosineSchedule, NetworkConfig, build_network, make_sampler
+from posefix.diffusion import NetworkConfig, build_network, make_sampler
 from posefix.errors import PosefixInputError
 from posefix.io.resample import resample
+from posefix.models.conditional import FORMAT_VERSION, ConditionalDenoiser, DiffusionModelConfig
 from posefix.stages import RepairResult, RepairStage
 from posefix.validate import check_confidence, check_fps, check_mask, check_positions
 
-FORMAT_VERSION = 1
 # The confidence the network is trained to read as "observed but noisy" (1 means exact).
 NOISY_CONFIDENCE = 0.5
 
@@ -35,25 +35,15 @@ class Normalisation(BaseModel):
         "the gap interpolation bridges (posefix.baselines.interpolation_span); index 0 is the observation noise")
 
 
-class RepairerConfig(BaseModel):
-    format_version: int = FORMAT_VERSION
+class RepairerConfig(DiffusionModelConfig):
     kind: str = "repairer"
-    skeleton: str = "cmu25"
-    fps: float = 25.0
     window: int = 50
     future_frames: int = Field(0, description="trailing frames of each window that training always hid (a forecasting block)")
     network: NetworkConfig = NetworkConfig()
-    diffusion_steps: int = 50
-    schedule_offset: float = 0.008
-    max_beta: float = 0.5
-    default_steps: int = 5
-    default_samples: int = 5
     normalisation: Normalisation
-    weights_sha256: str | None = None
-    training: dict = Field(default_factory=dict, description="how the weights were made")
 
 
-class Repairer(RepairStage):
+class Repairer(ConditionalDenoiser, RepairStage):
     """Fill missing (and optionally clean noisy) joints of an observed sequence.
 
     >>> repairer = Repairer.from_pretrained("cmu25")
@@ -70,11 +60,8 @@ class Repairer(RepairStage):
         self.fps = None  # any rate: inputs are resampled to config.fps and back
         self.network = network if network is not None else build_network(config.network)
         self.network.eval()
-        self.schedule = CosineSchedule(config.diffusion_steps, config.schedule_offset, config.max_beta)
-        norm = config.normalisation
-        self._mean_pose = torch.tensor(norm.mean_pose, dtype=torch.float32)
-        self._position_scale = float(norm.position_scale)
-        self._residual_scale = np.asarray(norm.residual_scale_by_span, dtype=np.float32)
+        self._setup_diffusion()
+        self._residual_scale = np.asarray(config.normalisation.residual_scale_by_span, dtype=np.float32)
 
     # --- loading and saving live in posefix.hub; these are the conventional names ---
     @classmethod
@@ -88,7 +75,7 @@ class Repairer(RepairStage):
 
         return save_pretrained(self, path, card=card)
 
-    # --- the network as a clean-correction estimator ---
+    # --- the scale of the diffused correction ---
     def residual_scale(self, mask: np.ndarray, confidence: np.ndarray) -> torch.Tensor:
         """(B, T, J, 1) mm: the expected size of the correction at each entry, from the input alone.
 
@@ -101,16 +88,6 @@ class Repairer(RepairStage):
         noisy = ((confidence < 1) & mask).any(axis=(-2, -1))
         scale = np.where(noisy[:, None, None], np.maximum(scale, self._residual_scale[0]), scale)
         return torch.from_numpy(scale.astype(np.float32))[..., None]
-
-    def network_inputs(self, x_t: torch.Tensor, guess: torch.Tensor, mask: torch.Tensor, confidence: torch.Tensor) -> torch.Tensor:
-        guess_n = (guess - self._mean_pose) / self._position_scale
-        return torch.cat([x_t, guess_n, mask[..., None], confidence[..., None]], dim=-1)
-
-    def predict_clean(self, x_t, t, guess, mask, confidence) -> torch.Tensor:
-        v = self.network(self.network_inputs(x_t, guess, mask, confidence), t)
-        a, s = self.schedule.signal_and_noise(t)
-        shape = (-1, 1, 1, 1)
-        return a.view(shape) * x_t - s.view(shape) * v
 
     @torch.inference_mode()
     def _sample_windows(self, values, mask, confidence, steps, samples, generator) -> np.ndarray:

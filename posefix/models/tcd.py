@@ -22,8 +22,9 @@ import torch
 from pydantic import BaseModel, Field
 
 from posefix.errors import PosefixInputError
+from posefix.models.conditional import FORMAT_VERSION
 from posefix.models.refiner import Refiner, RefinerConfig
-from posefix.models.repairer import FORMAT_VERSION, Repairer, RepairerConfig
+from posefix.models.repairer import Repairer, RepairerConfig
 from posefix.validate import check_mask, check_positions
 
 

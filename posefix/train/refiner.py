@@ -119,7 +119,7 @@ def loss_on_batch(model: Refiner, network, clean, obs, forecast, generator, devi
     t = torch.randint(0, model.schedule.num_steps, (len(obs),), generator=generator).to(device)
     noise = torch.randn(target.shape, generator=generator).to(device)
     x_t = model.schedule.add_noise(target, noise, t)
-    x0 = model.predict_clean(network, x_t, t, guess, mask, confidence)
+    x0 = model.predict_clean(x_t, t, guess, mask, confidence, network=network)
     a, s = model.schedule.signal_and_noise(t)
     weight = (a**2 / s**2).clamp(1.0, 5.0).view(-1, 1, 1, 1)
     return (weight * (x0 - target) ** 2)[:, OBSERVED:].mean()

@@ -86,9 +86,7 @@ def loss_on_batch(model: Repairer, network, batch, schedule: CosineSchedule, gen
     noise = torch.randn(target.shape, generator=generator).to(device)
     x_t = schedule.add_noise(target, noise, t)
     a, s = schedule.signal_and_noise(t)
-    v = network(model.network_inputs(x_t, guess, mask, confidence), t)
-    shape = (-1, 1, 1, 1)
-    x0 = a.view(shape) * x_t - s.view(shape) * v
+    x0 = model.predict_clean(x_t, t, guess, mask, confidence, network=network)
     weight = (a**2 / s**2).clamp(1.0, 5.0).view(-1, 1, 1)
     squared = weight * ((x0 - target) ** 2).mean(dim=-1)  # (B, T, J)
     missing = 1.0 - mask
