@@ -10,13 +10,13 @@ import json
 import math
 import os
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 import torch
 import torch.distributed as dist
+from pydantic import BaseModel, Field
 
 from posefix.hub import load_state, save_state
 from posefix.train.progress import TrainingProgress
@@ -25,16 +25,25 @@ from posefix.train.progress import TrainingProgress
 LossFn = Callable[[torch.nn.Module, np.random.Generator, torch.Generator], torch.Tensor]
 
 
-@dataclass
-class LoopSettings:
-    iterations: int
+class LoopConfig(BaseModel):
+    """What every training run is configured with; each model's training config adds its own fields."""
+
+    data: str | None = Field(None, description="CMU-Mocap folder with train/ (default ../shared/data/cmu_mocap)")
+    out: str = "runs/model"
+    iterations: int = 4000
+    batch_size: int = 32
     lr: float = 1e-3
     weight_decay: float = 0.01
     warmup: int = 300
     ema: float = 0.999
+    stride: int = 2
+    phases: list[float] = [0.0, 0.2, 0.4, 0.6, 0.8]
+    mirror: bool = True
+    seed: int = 0
+    device: str = "cpu"
     checkpoint_every: int = 500
     log_every: int = 50
-    seed: int = 0
+    threads: int | None = None
 
 
 def distributed() -> tuple[int, int]:
@@ -51,7 +60,7 @@ def training_device(name: str, rank: int) -> torch.device:
     return torch.device(name if name != "cuda" else f"cuda:{rank % max(torch.cuda.device_count(), 1)}")
 
 
-def fit(network: torch.nn.Module, loss_fn: LossFn, settings: LoopSettings, out: Path, *, resume: bool = False,
+def fit(network: torch.nn.Module, loss_fn: LossFn, settings: LoopConfig, out: Path, *, resume: bool = False,
         progress: bool = True, rank: int = 0, world: int = 1, started: float | None = None) -> tuple[torch.nn.Module, float]:
     """Train ``network`` in place; returns its EMA copy and the wall time in seconds (a resumed run
     counts the time before the resume too)."""

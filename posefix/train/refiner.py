@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.distributed as dist
-from pydantic import BaseModel, Field
+from pydantic import Field
 
 from posefix.baselines import interpolate_missing
 from posefix.diffusion.networks import resize_frames
@@ -28,33 +28,20 @@ from posefix.io.dataset import find_data_root
 from posefix.models.refiner import Refiner, RefinerConfig, RefinerNormalisation
 from posefix.models.repairer import Repairer
 from posefix.train.forecasts import FAMILY, GENERIC, draw_forecasts, predictor_forecast
-from posefix.train.loop import LoopSettings, distributed, fit, training_device
+from posefix.train.loop import LoopConfig, distributed, fit, training_device
 from posefix.train.windows import augment, draw_corruption, training_windows
 
 OBSERVED, FUTURE = 50, 25
 
 
-class TrainRefinerConfig(BaseModel):
-    data: str | None = Field(None, description="CMU-Mocap folder with train/ (default ../shared/data/cmu_mocap)")
+class TrainRefinerConfig(LoopConfig):
     out: str = "runs/refiner"
     forecasts: list[str] = Field(list(GENERIC), description="forecast sources (posefix.train.forecasts.FAMILY, 'mlp')")
     predictor: str | None = Field(None, description="fine-tune on this predictor's forecasts alone (name or MODULE:FACTORY)")
     init: str = Field("cmu25-repairer", description="weights to start from: a Repairer or a Refiner (name or folder)")
     iterations: int = 4000
-    batch_size: int = 32
     lr: float = 5e-4
-    weight_decay: float = 0.01
-    warmup: int = 300
-    ema: float = 0.999
     corrupted_fraction: float = Field(0.5, description="share of windows whose observation is corrupted then interpolated")
-    stride: int = 2
-    phases: list[float] = [0.0, 0.2, 0.4, 0.6, 0.8]
-    mirror: bool = True
-    seed: int = 0
-    device: str = "cpu"
-    checkpoint_every: int = 500
-    log_every: int = 50
-    threads: int | None = None
     strengths: list[float] = Field([0.5, 0.7, 0.85, 1.0], description="default strengths to choose from, on train windows "
                                    "after training (empty: keep the default)")
     strength_windows: int = Field(192, description="train windows the strength search uses")
@@ -179,9 +166,7 @@ def train_refiner(config: TrainRefinerConfig, *, resume: bool = False, progress:
     out.mkdir(parents=True, exist_ok=True)
     if rank == 0:
         (out / "train_config.json").write_text(config.model_dump_json(indent=1))
-    settings = LoopSettings(iterations=config.iterations, lr=config.lr, weight_decay=config.weight_decay, warmup=config.warmup,
-                            ema=config.ema, checkpoint_every=config.checkpoint_every, log_every=config.log_every, seed=config.seed)
-    ema, elapsed = fit(network, loss_fn, settings, out, resume=resume, progress=progress, rank=rank, world=world, started=started)
+    ema, elapsed = fit(network, loss_fn, config, out, resume=resume, progress=progress, rank=rank, world=world, started=started)
     if rank == 0:
         model.network = ema.cpu()
         model.config = model.config.model_copy(update={"training": {

@@ -13,40 +13,26 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.distributed as dist
-from pydantic import BaseModel, Field
+from pydantic import Field
 
 from posefix.baselines import interpolation_span
 from posefix.diffusion import CosineSchedule, NetworkConfig
 from posefix.diffusion.networks import resize_frames
 from posefix.io.dataset import find_data_root
 from posefix.models.repairer import Normalisation, Repairer, RepairerConfig
-from posefix.train.loop import LoopSettings, distributed, fit, training_device
+from posefix.train.loop import LoopConfig, distributed, fit, training_device
 from posefix.train.windows import augment, repair_batch, training_windows
 
 
-class TrainConfig(BaseModel):
-    data: str | None = Field(None, description="CMU-Mocap folder with train/ (default ../shared/data/cmu_mocap)")
+class TrainConfig(LoopConfig):
     out: str = "runs/repairer"
     iterations: int = 12000
-    batch_size: int = 32
-    lr: float = 1e-3
-    weight_decay: float = 0.01
-    warmup: int = 300
-    ema: float = 0.999
     network: str = "mixer"
     width: int = 256
     depth: int = 8
     heads: int = 4
     window: int = 50
-    stride: int = 2
-    phases: list[float] = [0.0, 0.2, 0.4, 0.6, 0.8]
-    mirror: bool = True
     max_rotation_deg: float = 0.0
-    seed: int = 0
-    device: str = "cpu"
-    checkpoint_every: int = 500
-    log_every: int = 50
-    threads: int | None = None
     future_frames: int = Field(0, description="frames at the end of each window that are always missing (TCD's short-term block)")
     init: str | None = Field(None, description="start from this Repairer's weights (name or folder) instead of at random")
 
@@ -133,9 +119,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
     if rank == 0:
         (out / "train_config.json").write_text(config.model_dump_json(indent=1))
         (out / "model_config.json").write_text(model.config.model_dump_json(indent=1))
-    settings = LoopSettings(iterations=config.iterations, lr=config.lr, weight_decay=config.weight_decay, warmup=config.warmup,
-                            ema=config.ema, checkpoint_every=config.checkpoint_every, log_every=config.log_every, seed=config.seed)
-    ema, elapsed = fit(network, loss_fn, settings, out, resume=resume, progress=progress, rank=rank, world=world, started=started)
+    ema, elapsed = fit(network, loss_fn, config, out, resume=resume, progress=progress, rank=rank, world=world, started=started)
     if rank == 0:
         model.network = ema.cpu()
         model._mean_pose = model._mean_pose.cpu()
