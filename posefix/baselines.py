@@ -45,6 +45,18 @@ def interpolate_missing(positions: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return out.reshape(positions.shape)
 
 
+def extrapolate_future(guess: np.ndarray, future_frames: int, decay: float) -> np.ndarray:
+    """Replace the last ``future_frames`` frames of (..., T, J, 3) by a damped-velocity continuation of
+    the frame before them: each frame moves by ``decay`` times the previous frame's step."""
+    out = np.array(guess, dtype=np.float32, copy=True)
+    start = out.shape[-3] - future_frames
+    last, previous = out[..., start - 1:start, :, :], out[..., start - 2:start - 1, :, :]
+    steps = np.arange(1, future_frames + 1, dtype=np.float32).reshape(-1, 1, 1)
+    travelled = steps if decay == 1.0 else decay * (1 - decay**steps) / (1 - decay)
+    out[..., start:, :, :] = last + travelled * (last - previous)
+    return out
+
+
 def interpolation_span(mask: np.ndarray) -> np.ndarray:
     """For each (frame, joint), the length in frames of the gap that linear interpolation bridges there:
     0 where observed, (next - previous observation) inside a gap, twice the distance to the one

@@ -291,6 +291,7 @@ def train_repairer_command(
     checkpoint_every: int = typer.Option(500, help="Steps between checkpoints."),
     window: int = typer.Option(50, help="Frames per training window."),
     future_frames: int = typer.Option(0, help="Trailing frames always hidden: a block that forecasts them (TCD's short-term block uses 5)."),
+    future_decay: Optional[float] = typer.Option(None, help="First guess of those frames: damped velocity with this decay per frame (default: hold the last)."),
     init: Optional[str] = typer.Option(None, help="Start from this Repairer (name or folder); its network settings are kept."),
 ):
     """Train a Repairer on the train split only (P1 windows, every corruption pattern, mirroring).
@@ -302,7 +303,7 @@ def train_repairer_command(
     config = TrainConfig(data=str(data) if data else None, out=str(out), iterations=iterations, batch_size=batch_size,
                          lr=lr, width=width, depth=depth, seed=seed, device=device, threads=threads, network=network,
                          stride=stride, phases=phase, checkpoint_every=checkpoint_every, window=window,
-                         future_frames=future_frames, init=init)
+                         future_frames=future_frames, future_decay=future_decay, init=init)
     final = train_repairer(config, resume=resume)
     console.print(f"wrote {final}")
 
@@ -346,6 +347,7 @@ def train_tcd_command(
     data: Optional[Path] = typer.Option(None, help="CMU-Mocap folder with train/ (default ../shared/data/cmu_mocap)."),
     out: Path = typer.Option(Path("runs/tcd"), help="Run folder: short/, long/ and final/ with the joined model."),
     short: Optional[Path] = typer.Option(None, help="An already trained short-term block (skips its training)."),
+    long: Optional[Path] = typer.Option(None, help="An already trained long-term block (skips its training)."),
     short_iterations: int = typer.Option(3000, help="Steps of the short-term block."),
     long_iterations: int = typer.Option(3000, help="Steps of the long-term block."),
     seed: int = typer.Option(0, help="Seed."),
@@ -359,6 +361,7 @@ def train_tcd_command(
     from posefix.train.tcd import TrainTCDConfig, train_tcd
 
     config = TrainTCDConfig(data=str(data) if data else None, out=str(out), short=str(short) if short else None,
+                            long=str(long) if long else None,
                             short_iterations=short_iterations, long_iterations=long_iterations, seed=seed, device=device,
                             threads=threads)
     final = train_tcd(config, resume=resume)

@@ -35,3 +35,15 @@ def test_pca_completion_recovers_low_rank_motion(walking):
     err = lambda x: np.linalg.norm(x - clean, axis=-1)[~mask].mean()  # noqa: E731
     assert err(pca) < err(linear)
     np.testing.assert_array_equal(pca[mask], clean[mask])  # observed joints kept exactly
+
+
+def test_extrapolate_future_continues_the_last_step_with_decay():
+    from posefix.baselines import extrapolate_future
+
+    track = np.zeros((1, 8, 1, 3), np.float32)
+    track[0, :5, 0, 0] = [0, 10, 20, 30, 40]  # 10 mm per frame, then 3 future frames
+    held = extrapolate_future(track, 3, decay=1.0)
+    np.testing.assert_allclose(held[0, 5:, 0, 0], [50, 60, 70])
+    damped = extrapolate_future(track, 3, decay=0.5)
+    np.testing.assert_allclose(damped[0, 5:, 0, 0], [45, 47.5, 48.75])
+    assert np.array_equal(damped[:, :5], track[:, :5])

@@ -136,6 +136,7 @@ def test_tcd_forecasts_from_incomplete_observations(tiny_tcd, windows):
     # It is a Predictor.
     assert tiny_tcd.predict(torch.from_numpy(windows[:, :50]), 25).shape == (3, 25, 25, 3)
     assert tiny_tcd.config.training["short"]["iterations"] == 2
+    assert tiny_tcd.config.short.future_decay == 0.8 and tiny_tcd.config.short_frames == 5
 
 
 def test_tcd_refuses_bad_input(tiny_tcd, windows):

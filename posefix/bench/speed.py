@@ -17,7 +17,7 @@ from posefix.diffusion import reference_config
 from posefix.metrics import r_ade
 from posefix.models.repairer import Repairer
 
-DEFAULT_SETTINGS = ((1, 1), (2, 1), (5, 1), (5, 5), (10, 5), (50, 1))  # (steps, samples); 50 steps = DDPM
+DEFAULT_SETTINGS = ((1, 1), (1, 5), (2, 1), (2, 5), (5, 1), (5, 5), (10, 5), (50, 1))  # (steps, samples); 50 steps = DDPM
 
 
 def _time(fn, repeats: int) -> float:

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from pydantic import BaseModel, Field
 
-from posefix.baselines import interpolation_span, interpolate_missing
+from posefix.baselines import extrapolate_future, interpolation_span, interpolate_missing
 from posefix.diffusion import NetworkConfig, build_network, make_sampler
 from posefix.errors import PosefixInputError
 from posefix.io.resample import resample
@@ -39,6 +39,8 @@ class RepairerConfig(DiffusionModelConfig):
     kind: str = "repairer"
     window: int = 50
     future_frames: int = Field(0, description="trailing frames of each window that training always hid (a forecasting block)")
+    future_decay: float | None = Field(None, description="first guess of those frames: damped velocity with this decay "
+                                       "per frame (posefix.baselines.extrapolate_future); None holds the last frame")
     network: NetworkConfig = NetworkConfig()
     normalisation: Normalisation
 
@@ -75,6 +77,13 @@ class Repairer(ConditionalDenoiser, RepairStage):
 
         return save_pretrained(self, path, card=card)
 
+    def first_guess(self, values: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """Linear interpolation of the observed joints; a forecasting block continues the motion into its future frames."""
+        guess = interpolate_missing(values, mask).astype(np.float32)
+        if self.config.future_frames and self.config.future_decay is not None:
+            guess = extrapolate_future(guess, self.config.future_frames, self.config.future_decay)
+        return guess
+
     # --- the scale of the diffused correction ---
     def residual_scale(self, mask: np.ndarray, confidence: np.ndarray) -> torch.Tensor:
         """(B, T, J, 1) mm: the expected size of the correction at each entry, from the input alone.
@@ -92,7 +101,7 @@ class Repairer(ConditionalDenoiser, RepairStage):
     @torch.inference_mode()
     def _sample_windows(self, values, mask, confidence, steps, samples, generator) -> np.ndarray:
         """values (N, W, J, 3) with NaN, mask (N, W, J) -> samples (S, N, W, J, 3) mm."""
-        guess_np = interpolate_missing(values, mask).astype(np.float32)
+        guess_np = self.first_guess(values, mask)
         guess = torch.from_numpy(guess_np).repeat(samples, 1, 1, 1)
         scale = self.residual_scale(mask, confidence).repeat(samples, 1, 1, 1)
         mask_t = torch.from_numpy(mask.astype(np.float32)).repeat(samples, 1, 1)

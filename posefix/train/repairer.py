@@ -34,16 +34,17 @@ class TrainConfig(LoopConfig):
     window: int = 50
     max_rotation_deg: float = 0.0
     future_frames: int = Field(0, description="frames at the end of each window that are always missing (TCD's short-term block)")
+    future_decay: float | None = Field(None, description="first guess of the future frames: damped velocity with this decay")
     init: str | None = Field(None, description="start from this Repairer's weights (name or folder) instead of at random")
 
 
 def estimate_normalisation(windows: np.ndarray, rng: np.random.Generator, skeleton: str, count: int = 3000,
-                           future_frames: int = 0) -> Normalisation:
+                           future_frames: int = 0, future_decay: float | None = None) -> Normalisation:
     """Mean pose, position scale, and the RMS correction to the guess by distance to the nearest observation."""
     mean_pose = windows.mean(axis=(0, 1))
     position_scale = float(np.sqrt(((windows - mean_pose) ** 2).mean()))
     pick = windows[rng.choice(len(windows), size=min(count, len(windows)), replace=True)]
-    batch = repair_batch(pick, rng, skeleton, future_frames=future_frames)
+    batch = repair_batch(pick, rng, skeleton, future_frames=future_frames, future_decay=future_decay)
     squared = ((batch.clean - batch.guess) ** 2).mean(axis=-1)  # per coordinate, (B, T, J)
     span = interpolation_span(batch.mask)
     noisy = batch.confidence < 1
@@ -90,7 +91,8 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
     started = time.time()
 
     windows = training_windows(root, length=config.window, stride=config.stride, phases=config.phases)
-    norm = estimate_normalisation(windows, np.random.default_rng(config.seed), "cmu25", future_frames=config.future_frames)
+    norm = estimate_normalisation(windows, np.random.default_rng(config.seed), "cmu25", future_frames=config.future_frames,
+                                  future_decay=config.future_decay)
     net_config = NetworkConfig(kind=config.network, frames=config.window, joints=windows.shape[2], width=config.width,
                                depth=config.depth, heads=config.heads)
     initial = None
@@ -101,8 +103,8 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
         initial = source.network.state_dict()
         if net_config.kind == "frames":
             initial = resize_frames(initial, config.window)
-    model = Repairer(RepairerConfig(window=config.window, future_frames=config.future_frames, network=net_config,
-                                    normalisation=norm))
+    model = Repairer(RepairerConfig(window=config.window, future_frames=config.future_frames, future_decay=config.future_decay,
+                                    network=net_config, normalisation=norm))
     if initial is not None:
         model.network.load_state_dict(initial)
     network = model.network.to(device)
@@ -112,7 +114,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
     def loss_fn(net, rng, generator):
         pick = windows[rng.integers(0, len(windows), config.batch_size)]
         batch = repair_batch(augment(pick, rng, "cmu25", config.mirror, config.max_rotation_deg), rng, "cmu25",
-                             future_frames=config.future_frames)
+                             future_frames=config.future_frames, future_decay=config.future_decay)
         return loss_on_batch(model, net, batch, schedule, generator, device)
 
     out.mkdir(parents=True, exist_ok=True)

@@ -14,12 +14,16 @@ from posefix.train.refiner import TrainRefinerConfig, train_refiner
 from posefix.train.repairer import TrainConfig, train_repairer
 
 SHORT_FRAMES = 5  # 20% of the 25-frame horizon
+# The short-term block's first guess continues the last observed step, decaying by this factor per
+# frame: the lowest 5-frame error of the decays tried (0.5-1.0, and holding still) on train windows.
+SHORT_DECAY = 0.8
 
 
 class TrainTCDConfig(BaseModel):
     data: str | None = None
     out: str = "runs/tcd"
     short: str | None = Field(None, description="an already trained short-term block (folder); trained first when absent")
+    long: str | None = Field(None, description="an already trained long-term block (folder); trained when absent")
     init: str = Field("cmu25-repairer", description="the Repairer both blocks start from")
     short_iterations: int = 3000
     long_iterations: int = 3000
@@ -35,11 +39,12 @@ class TrainTCDConfig(BaseModel):
 def train_tcd(config: TrainTCDConfig, *, resume: bool = False, progress: bool = True) -> Path:
     out = Path(config.out)
     short_path = Path(config.short) if config.short else train_repairer(TrainConfig(
-        data=config.data, out=str(out / "short"), window=50 + SHORT_FRAMES, future_frames=SHORT_FRAMES, init=config.init,
+        data=config.data, out=str(out / "short"), window=50 + SHORT_FRAMES, future_frames=SHORT_FRAMES,
+        future_decay=SHORT_DECAY, init=config.init,
         iterations=config.short_iterations, lr=config.lr, batch_size=config.batch_size, stride=config.stride,
         phases=config.phases, seed=config.seed, device=config.device, threads=config.threads,
     ), resume=resume, progress=progress)
-    long_path = train_refiner(TrainRefinerConfig(
+    long_path = Path(config.long) if config.long else train_refiner(TrainRefinerConfig(
         data=config.data, out=str(out / "long"), forecasts=["short-term"], init=config.init, strengths=[],
         iterations=config.long_iterations, lr=config.lr, batch_size=config.batch_size, stride=config.stride,
         phases=config.phases, seed=config.seed, device=config.device, threads=config.threads,
