@@ -25,6 +25,11 @@ def test_help_reads_like_a_manual():
         assert command in out.stdout
     repair_help = run("repair", "--help").stdout
     assert "--steps" in repair_help and "--denoise" in repair_help and "uncertainty" in repair_help
+    train_help = run("train", "--help").stdout
+    for command in ("repairer", "refiner", "tcd", "forecaster"):
+        assert command in train_help
+    predict_help = run("predict", "--help").stdout
+    assert "--refine" in predict_help and "tcd" in predict_help
 
 
 def test_convert_corrupt_repair_predict_plot(tmp_path, data_root, clean_file):
@@ -89,6 +94,7 @@ def test_bench_quick_repair_and_forecast(tmp_path):
     records = json.loads(json_path.read_text())
     assert {r["method"] for r in records} >= {"linear-interp", "pca"}
     assert all({"method", "corruption", "metric", "value", "n_windows", "seconds"} <= set(r) for r in records)
-    out = run("bench", "--task", "forecast", "--quick", "--model", "none")
+    out = run("bench", "--task", "forecast", "--quick", "--model", "none", "--tcd", "none")
     assert out.returncode == 0, out.stderr
     assert "zero-velocity" in out.stdout and "1000 ms" in out.stdout
+    assert "zero-velocity + refiner" in out.stdout and "speed at batch 1" in out.stdout
