@@ -1,7 +1,8 @@
-"""Write the CARD.md of a forecaster folder from `posefix bench --task forecast` and `--task pipeline` JSON.
+"""Write the CARD.md of a forecaster folder from `posefix bench --task forecast` JSON (and optionally
+`--task pipeline` JSON; without it the forecaster's own rows of the forecast benchmark are used).
 
     python scripts/write_forecaster_card.py pretrained/cmu25-mlp --forecast runs/forecast.json \
-        --pipeline runs/pipeline.json --command "posefix train forecaster ..."
+        [--pipeline runs/pipeline.json] --command "posefix train forecaster ..."
 """
 
 from __future__ import annotations
@@ -17,14 +18,19 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("folder", type=Path)
     parser.add_argument("--forecast", type=Path, required=True)
-    parser.add_argument("--pipeline", type=Path, required=True)
+    parser.add_argument("--pipeline", type=Path)
+    parser.add_argument("--name", default="mlp", help="the forecaster's name in the benchmark rows")
     parser.add_argument("--command", required=True)
     args = parser.parse_args()
     config = json.loads((args.folder / "config.json").read_text())
-    forecast = json.loads(args.forecast.read_text())
-    pipeline = json.loads(args.pipeline.read_text())
+    forecast = [r for r in json.loads(args.forecast.read_text()) if r["task"] == "forecast" and r["kind"] != "timing"]
+    if args.pipeline:
+        pipeline = [r for r in json.loads(args.pipeline.read_text()) if r["task"] == "forecast" and r["kind"] != "timing"]
+    else:
+        own = (args.name, f"{args.name} + refiner")
+        pipeline = [r for r in forecast if r["method"] in own or any(r["method"].endswith(f" + {m}") for m in own)]
     training = config.get("training", {})
-    clean = [r for r in forecast + pipeline if r["corruption"] == "clean"]
+    clean = list({(r["method"], r["metric"]): r for r in forecast + pipeline if r["corruption"] == "clean"}.values())
     at_1s = {r["method"]: r["value"] for r in clean if r["metric"] == "1000 ms"}
     name = next(r["method"] for r in pipeline if r["corruption"] == "clean")
     sections = []
@@ -52,10 +58,11 @@ It was trained on clean windows only, so it stands in for a typical frozen forec
 
 {markdown_table(clean, 'method', 'metric')}
 
-## The pipeline table (`posefix bench --task pipeline --predictor mlp`)
+## The pipeline table (the `mlp` rows of `posefix bench --task forecast`; `--task pipeline --predictor mlp` gives the same)
 
 Raw rows give the model the occluded observation with missing joints at 0 (what a model that cannot
-read NaN gets); the other rows repair the observation first.
+read NaN gets); the other rows repair the observation first, and `+ refiner` rows refine the forecast
+with the shipped generic Refiner.
 
 """ + "\n\n".join(sections) + "\n"
     (args.folder / "CARD.md").write_text(card)
