@@ -204,6 +204,8 @@ def bench(
     json_path: Optional[Path] = typer.Option(None, "--json", help="Also write every record as JSON here."),
     quick: bool = typer.Option(False, "--quick", help="Every 5th window only: a smoke test in under a minute."),
     seed: int = typer.Option(0, help="Seed of the corruptions."),
+    corruption: Optional[list[str]] = typer.Option(None, help="With repair/forecast/pipeline: only this corruption "
+                                                   "(repeat the option; default: every pattern of PROTOCOLS.md)."),
 ):
     """Run the fixed benchmark and print its tables (baselines beside every method)."""
     from rich.progress import Progress
@@ -214,6 +216,10 @@ def bench(
     from posefix.bench.records import write_json
     from posefix.corrupt import PATTERNS
 
+    patterns = list(corruption) if corruption else list(PATTERNS)
+    unknown = [p for p in patterns if p not in PATTERNS]
+    if unknown:
+        raise PosefixInputError(f"unknown corruption {', '.join(unknown)}; available: {', '.join(PATTERNS)}")
     windows = protocol_windows(protocol, data, task="repair" if task in (Task.repair, Task.speed) else "forecast", quick=quick)
     repairer = None if model == "none" else _repair_stage(RepairMethod.repairer, model)
     console.print(f"{protocol}: {len(windows.windows)} test windows{' (quick subset)' if quick else ''}")
@@ -224,8 +230,8 @@ def bench(
             methods = {"linear-interp": LinearInterpolation(), "pca": PCACompletion()}
             if repairer is not None:
                 methods["repairer"] = repairer
-            bar = progress.add_task("repair", total=len(PATTERNS) * len(methods))
-            records = run_repair_bench(windows, methods, samples=samples, steps=steps, seed=seed,
+            bar = progress.add_task("repair", total=len(patterns) * len(methods))
+            records = run_repair_bench(windows, methods, patterns=patterns, samples=samples, steps=steps, seed=seed,
                                        on_progress=lambda: progress.advance(bar))
             tables = report.repair_tables(records)
         elif task in (Task.forecast, Task.pipeline):
@@ -246,8 +252,8 @@ def bench(
                 repairs = {ZeroFill.name: ZeroFill(), "linear-interp": LinearInterpolation()}
             if repairer is not None:
                 repairs["repairer"] = repairer
-            bar = progress.add_task("forecast", total=len(PATTERNS) + 1)
-            records = run_forecast_bench(windows, predictors, repairs, refiner=post, tcd=forecaster, seed=seed,
+            bar = progress.add_task("forecast", total=len(patterns) + 1)
+            records = run_forecast_bench(windows, predictors, repairs, refiner=post, tcd=forecaster, patterns=patterns, seed=seed,
                                          on_progress=lambda: progress.advance(bar))
             tables = report.forecast_tables(records)
             if task == Task.forecast:
@@ -293,6 +299,8 @@ def train_repairer_command(
     future_frames: int = typer.Option(0, help="Trailing frames always hidden: a block that forecasts them (TCD's short-term block uses 5)."),
     future_decay: Optional[float] = typer.Option(None, help="First guess of those frames: damped velocity with this decay per frame (default: hold the last)."),
     init: Optional[str] = typer.Option(None, help="Start from this Repairer (name or folder); its network settings are kept."),
+    balance_actions: bool = typer.Option(False, "--balance-actions", help="Draw windows so that every action of the train split is equally likely."),
+    warmup: int = typer.Option(300, help="Warm-up steps of the learning rate."),
 ):
     """Train a Repairer on the train split only (P1 windows, every corruption pattern, mirroring).
 
@@ -303,7 +311,8 @@ def train_repairer_command(
     config = TrainConfig(data=str(data) if data else None, out=str(out), iterations=iterations, batch_size=batch_size,
                          lr=lr, width=width, depth=depth, seed=seed, device=device, threads=threads, network=network,
                          stride=stride, phases=phase, checkpoint_every=checkpoint_every, window=window,
-                         future_frames=future_frames, future_decay=future_decay, init=init)
+                         future_frames=future_frames, future_decay=future_decay, init=init,
+                         balance_actions=balance_actions, warmup=warmup)
     final = train_repairer(config, resume=resume)
     console.print(f"wrote {final}")
 

@@ -33,6 +33,7 @@ def main() -> None:
     parser.add_argument("--speed", type=Path, required=True, help="JSON of `posefix bench --task speed`")
     parser.add_argument("--command", required=True, help="the exact training command(s)")
     parser.add_argument("--note", default="", help="anything else about how the weights were made")
+    parser.add_argument("--limit", action="append", default=[], help="a known limit (repeat the option)")
     args = parser.parse_args()
 
     config = json.loads((args.folder / "config.json").read_text())
@@ -49,6 +50,11 @@ def main() -> None:
     headline = (f"> r-ADE {value[('repairer', 'random-joints-0.4')]:.1f} mm at random-joints-0.4 (linear interpolation "
                 f"{value[('linear-interp', 'random-joints-0.4')]:.1f}, PCA {value[('pca', 'random-joints-0.4')]:.1f}); "
                 f"{default_ms:.0f} ms per window on 2 CPU threads")
+    rigid = config.get("rigid")
+    rigid_text = (f"The repaired joints are then moved onto the skeleton's {len(rigid['pairs'])} rigid lengths (bones and "
+                  "rigid bodies found in the training data; measured on the input where both ends are seen exactly)."
+                  if rigid else "")
+    limits = "\n## Known limits\n\n" + "\n".join(f"- {limit}" for limit in args.limit) + "\n" if args.limit else ""
     card = f"""# {args.folder.name}
 
 {headline}
@@ -57,7 +63,7 @@ A conditional-diffusion Repairer for the `{config['skeleton']}` skeleton at {con
 {config['window']}-frame windows (longer sequences go through blended overlapping windows, shorter ones are
 padded as missing). It diffuses the correction to a linear-interpolation first guess, scaled by the span of
 each gap, with a `{net['kind']}` denoiser ({net['depth']} layers, width {net['width']}); observed joints are kept
-exactly unless `denoise=True` or a confidence below 1 is given.
+exactly unless `denoise=True` or a confidence below 1 is given. {rigid_text}
 
 ## Training
 
@@ -87,7 +93,7 @@ paper's network (12 layers, 64 channels, one token per coordinate, DDPM 50 steps
 timed in the same run: {reference_ms / default_ms:.0f}x slower than the default ({default}).
 
 {markdown_table(speed, 'method', 'metric')}
-"""
+{limits}"""
     (args.folder / "CARD.md").write_text(card)
     print(f"wrote {args.folder / 'CARD.md'}")
 

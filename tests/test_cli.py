@@ -98,3 +98,15 @@ def test_bench_quick_repair_and_forecast(tmp_path):
     assert out.returncode == 0, out.stderr
     assert "zero-velocity" in out.stdout and "1000 ms" in out.stdout
     assert "zero-velocity + refiner" in out.stdout and "speed at batch 1" in out.stdout
+
+
+def test_bench_runs_only_the_chosen_corruptions_and_names_unknown_ones(tmp_path):
+    json_path = tmp_path / "bench.json"
+    out = run("bench", "--task", "repair", "--quick", "--model", "none", "--corruption", "leg-arm", "--json", json_path)
+    assert out.returncode == 0, out.stderr
+    import json
+
+    assert {r["corruption"] for r in json.loads(json_path.read_text())} == {"leg-arm"}
+    out = run("bench", "--task", "repair", "--quick", "--model", "none", "--corruption", "leg-only")
+    assert out.returncode != 0
+    assert "unknown corruption leg-only" in out.stderr and "random-joints-0.4" in out.stderr

@@ -38,3 +38,26 @@ def test_denoise_mode_lowers_the_error_on_noisy_observed_joints(records):
     after = value(records, "repairer (denoise)", "gauss-50", "observed error")
     assert after < before
     assert np.isfinite(value(records, "repairer (denoise)", "gauss-50"))
+
+
+def test_repaired_joints_keep_the_rigid_lengths_and_observed_joints_stay(data_root, rng):
+    from posefix.corrupt import corrupt
+
+    repairer = Repairer.from_pretrained("cmu25")
+    window = p1_windows(data_root, task="repair", quick=True).windows[3]
+    broken = corrupt(window, "random-joints-0.4", rng, "cmu25")
+    rigid = repairer.config.rigid
+    a, b = np.array(rigid.pairs).T
+
+    repaired_pair = ~broken.mask[:, a] | ~broken.mask[:, b]
+
+    def stretch(positions):  # mm, over the pairs with a repaired end
+        return np.abs(np.linalg.norm(positions[:, b] - positions[:, a], axis=-1) - np.array(rigid.lengths_mm))[repaired_pair]
+
+    kept = repairer.repair(broken.positions, broken.mask, seed=0)
+    free = repairer.repair(broken.positions, broken.mask, seed=0, keep_lengths=False)
+    np.testing.assert_array_equal(kept.positions[broken.mask], window[broken.mask])
+    assert stretch(kept.positions).mean() < 0.2 < 1.0 < stretch(free.positions).mean()
+    np.testing.assert_allclose(kept.uncertainty, free.uncertainty, atol=1e-3)
+    error = lambda result: np.linalg.norm(result.positions - window, axis=-1)[~broken.mask].mean()  # noqa: E731
+    assert error(kept) < error(free)

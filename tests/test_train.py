@@ -4,6 +4,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from posefix.models import Repairer
@@ -42,3 +43,10 @@ def test_two_gloo_processes_end_with_identical_weights(tmp_path, data_root):
     digests = [(out / f"rank{r}.sha256").read_text() for r in (0, 1)]
     assert digests[0] == digests[1]
     assert Repairer.from_pretrained(out / "final").config.training["processes"] == 2
+
+
+def test_balanced_weights_make_every_action_equally_likely():
+    from posefix.train.windows import balanced_weights
+
+    weights = balanced_weights(np.array(["walking", "walking", "walking", "jumping"]))
+    assert weights == pytest.approx([1 / 6, 1 / 6, 1 / 6, 1 / 2])

@@ -20,11 +20,15 @@ from posefix.diffusion import NetworkConfig, build_network, make_sampler
 from posefix.errors import PosefixInputError
 from posefix.io.resample import resample
 from posefix.models.conditional import FORMAT_VERSION, ConditionalDenoiser, DiffusionModelConfig
+from posefix.rigid import RigidLengths, enforce_rigid_lengths, measured_lengths
 from posefix.stages import RepairResult, RepairStage
 from posefix.validate import check_confidence, check_fps, check_mask, check_positions
 
 # The confidence the network is trained to read as "observed but noisy" (1 means exact).
 NOISY_CONFIDENCE = 0.5
+# Rigid lengths seen to vary by more than this (mm, std over frames) mark an observation as noisy;
+# seen joints this far off a fixed-point sphere mean the input is not in the training's body frame.
+RIGID_TOLERANCE_MM = 5.0
 
 
 class Normalisation(BaseModel):
@@ -43,6 +47,8 @@ class RepairerConfig(DiffusionModelConfig):
                                        "per frame (posefix.baselines.extrapolate_future); None holds the last frame")
     network: NetworkConfig = NetworkConfig()
     normalisation: Normalisation
+    rigid: RigidLengths | None = Field(None, description="joint pairs at a fixed distance in the training data; repaired "
+                                       "joints are moved onto those lengths (None: not enforced)")
 
 
 class Repairer(ConditionalDenoiser, RepairStage):
@@ -124,6 +130,7 @@ class Repairer(ConditionalDenoiser, RepairStage):
         samples: int | None = None,
         seed: int | None = None,
         denoise: bool = False,
+        keep_lengths: bool = True,
         skeleton: str | None = None,
     ) -> RepairResult:
         """Repair (T, J, 3) or (B, T, J, 3) positions in mm (numpy or torch).
@@ -134,7 +141,9 @@ class Repairer(ConditionalDenoiser, RepairStage):
         DDPM; fewer: DDIM), ``samples`` how many samples are averaged (the
         uncertainty is their spread). ``denoise`` lets observed joints move;
         a ``confidence`` in [0, 1] per joint blends observation and model.
-        ``skeleton``, when given, must be the model's.
+        ``keep_lengths`` moves the repaired joints onto the skeleton's rigid
+        lengths (bones measured where both ends were seen exactly, else the
+        training lengths). ``skeleton``, when given, must be the model's.
         """
         if skeleton is not None and skeleton != self.skeleton:
             raise PosefixInputError(
@@ -179,6 +188,17 @@ class Repairer(ConditionalDenoiser, RepairStage):
         clean_values = np.nan_to_num(values)
         repaired = keep * clean_values + (1 - keep) * repaired
         draws = keep * clean_values + (1 - keep) * draws
+        if keep_lengths and self.config.rigid is not None:
+            exact = observed & (trust >= 1)
+            lengths, spread, spheres = measured_lengths(self.config.rigid, values, exact, RIGID_TOLERANCE_MM)
+            # Joints said to be exact whose bones still stretch are noisy: neither measured nor anchors.
+            noisy = spread > RIGID_TOLERANCE_MM
+            lengths = np.where(noisy[:, None], np.asarray(self.config.rigid.lengths_mm), lengths)
+            exact = exact & ~noisy[:, None, None]
+            projected = enforce_rigid_lengths(repaired, 1 - keep[..., 0], self.config.rigid, lengths=lengths, anchors=exact,
+                                              spheres=spheres | noisy[:, None])
+            draws = draws + (projected - repaired)[None]  # every sample moves with the mean: the spread is unchanged
+            repaired = projected
         spread = np.sqrt(draws.var(axis=0).sum(axis=-1)) if samples > 1 else np.zeros(observed.shape, np.float32)
         spread = np.where(keep[..., 0] >= 1, 0.0, spread)  # joints kept exactly have no spread (not rounding noise)
         result = RepairResult(positions=repaired.astype(np.float32), uncertainty=spread.astype(np.float32), samples=draws.astype(np.float32))

@@ -20,8 +20,9 @@ from posefix.diffusion import CosineSchedule, NetworkConfig
 from posefix.diffusion.networks import resize_frames
 from posefix.io.dataset import find_data_root
 from posefix.models.repairer import Normalisation, Repairer, RepairerConfig
+from posefix.rigid import find_rigid_lengths
 from posefix.train.loop import LoopConfig, distributed, fit, training_device
-from posefix.train.windows import augment, repair_batch, training_windows
+from posefix.train.windows import augment, balanced_weights, repair_batch, training_windows
 
 
 class TrainConfig(LoopConfig):
@@ -36,6 +37,7 @@ class TrainConfig(LoopConfig):
     future_frames: int = Field(0, description="frames at the end of each window that are always missing (TCD's short-term block)")
     future_decay: float | None = Field(None, description="first guess of the future frames: damped velocity with this decay")
     init: str | None = Field(None, description="start from this Repairer's weights (name or folder) instead of at random")
+    balance_actions: bool = Field(False, description="draw windows so that every action of the train split is equally likely")
 
 
 def estimate_normalisation(windows: np.ndarray, rng: np.random.Generator, skeleton: str, count: int = 3000,
@@ -90,7 +92,8 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
     torch.manual_seed(config.seed)  # identical initial weights on every rank
     started = time.time()
 
-    windows = training_windows(root, length=config.window, stride=config.stride, phases=config.phases)
+    windows, actions = training_windows(root, length=config.window, stride=config.stride, phases=config.phases, with_actions=True)
+    weights = balanced_weights(actions) if config.balance_actions else None
     norm = estimate_normalisation(windows, np.random.default_rng(config.seed), "cmu25", future_frames=config.future_frames,
                                   future_decay=config.future_decay)
     net_config = NetworkConfig(kind=config.network, frames=config.window, joints=windows.shape[2], width=config.width,
@@ -104,7 +107,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
         if net_config.kind == "frames":
             initial = resize_frames(initial, config.window)
     model = Repairer(RepairerConfig(window=config.window, future_frames=config.future_frames, future_decay=config.future_decay,
-                                    network=net_config, normalisation=norm))
+                                    network=net_config, normalisation=norm, rigid=find_rigid_lengths(windows[::7])))
     if initial is not None:
         model.network.load_state_dict(initial)
     network = model.network.to(device)
@@ -112,7 +115,8 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
     schedule = CosineSchedule(model.config.diffusion_steps, model.config.schedule_offset, model.config.max_beta)
 
     def loss_fn(net, rng, generator):
-        pick = windows[rng.integers(0, len(windows), config.batch_size)]
+        index = rng.integers(0, len(windows), config.batch_size) if weights is None else rng.choice(len(windows), config.batch_size, p=weights)
+        pick = windows[index]
         batch = repair_batch(augment(pick, rng, "cmu25", config.mirror, config.max_rotation_deg), rng, "cmu25",
                              future_frames=config.future_frames, future_decay=config.future_decay)
         return loss_on_batch(model, net, batch, schedule, generator, device)

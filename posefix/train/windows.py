@@ -9,6 +9,7 @@ import numpy as np
 from posefix import skeletons
 from posefix.baselines import extrapolate_future, interpolate_missing
 from posefix.corrupt import corrupt
+from posefix.errors import PosefixInputError
 from posefix.io.dataset import load_split, windows
 from posefix.models.repairer import NOISY_CONFIDENCE
 
@@ -20,13 +21,27 @@ TRAIN_PATTERNS = (
 
 
 def training_windows(root, *, length: int = 50, stride: int = 2, phases=(0.0, 0.2, 0.4, 0.6, 0.8),
-                     fps: float = 25.0, skeleton: str = "cmu25") -> np.ndarray:
-    """Windows from the train split resampled at several phase offsets: (N, length, J, 3) mm."""
-    out = []
+                     fps: float = 25.0, skeleton: str = "cmu25", with_actions: bool = False):
+    """Windows from the train split resampled at several phase offsets: (N, length, J, 3) mm;
+    with ``with_actions``, also each window's action (the file's folder name)."""
+    out, actions = [], []
     for phase in phases:
-        sequences = [seq for _, seq in load_split(root, "train", fps=fps, skeleton=skeleton, phase=phase)]
-        out.append(windows(sequences, length, stride))
-    return np.concatenate(out)
+        for name, seq in load_split(root, "train", fps=fps, skeleton=skeleton, phase=phase):
+            if seq.num_frames >= length:
+                out.append(windows([seq], length, stride))
+                actions += [name.split("/")[0]] * len(out[-1])
+    if not out:
+        raise PosefixInputError(f"no train sequence is long enough for a window of {length} frames")
+    stacked = np.concatenate(out)
+    return (stacked, np.array(actions)) if with_actions else stacked
+
+
+def balanced_weights(actions: np.ndarray) -> np.ndarray:
+    """Sampling probabilities that make every action equally likely (rare, fast actions such as
+    jumping would otherwise be a few percent of the batches)."""
+    names, index, counts = np.unique(actions, return_inverse=True, return_counts=True)
+    weights = 1.0 / (len(names) * counts[index])
+    return weights / weights.sum()
 
 
 def augment(batch: np.ndarray, rng: np.random.Generator, skeleton: str, mirror: bool = True, max_rotation_deg: float = 0.0) -> np.ndarray:

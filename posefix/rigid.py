@@ -1,0 +1,133 @@
+"""Rigid lengths: joint pairs whose distance never changes (the bones, and joints on one rigid
+body such as the thorax and both shoulders), joints that stay at a fixed distance from a fixed
+point of the body frame (root-relative data keeps the hips still, so each knee moves on a
+sphere around its hip), and a projection that moves repaired joints back onto those lengths
+while the joints that were seen stay where they were seen.
+
+A denoiser that fills joints one coordinate at a time lets bones stretch by a few millimetres;
+projecting onto the lengths removes that error without another network pass.
+"""
+
+from __future__ import annotations
+
+import warnings
+from functools import cached_property
+
+import numpy as np
+from pydantic import BaseModel, Field
+
+
+class RigidLengths(BaseModel):
+    pairs: list[tuple[int, int]] = Field(description="joint pairs at a fixed distance in the training data")
+    lengths_mm: list[float] = Field(description="that distance for each pair, mm")
+    sphere_joints: list[int] = Field(default_factory=list, description="joints at a fixed distance from a fixed point")
+    sphere_centres_mm: list[tuple[float, float, float]] = Field(default_factory=list, description="that point, mm")
+    sphere_radii_mm: list[float] = Field(default_factory=list, description="that distance, mm")
+
+    @cached_property
+    def colours(self) -> list[np.ndarray]:
+        """The pairs split into groups that share no joint, so each group is projected at once."""
+        groups: list[list[int]] = []
+        for k, (a, b) in enumerate(self.pairs):
+            for group in groups:
+                if all(a not in self.pairs[g] and b not in self.pairs[g] for g in group):
+                    group.append(k)
+                    break
+            else:
+                groups.append([k])
+        return [np.array(g) for g in groups]
+
+
+def _fit_sphere(points: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """Least-squares sphere through (F, 3) points: centre, radius, std of the distances to the centre."""
+    design = np.concatenate([2 * points, np.ones((len(points), 1))], axis=1)
+    solution, *_ = np.linalg.lstsq(design, (points**2).sum(axis=1), rcond=None)
+    centre = solution[:3]
+    distance = np.linalg.norm(points - centre, axis=1)
+    return centre, float(distance.mean()), float(distance.std())
+
+
+def find_rigid_lengths(windows: np.ndarray, tolerance_mm: float = 1.0) -> RigidLengths:
+    """Every joint pair, and every joint and fixed point, whose distance varies by less than
+    ``tolerance_mm`` (std) over ``windows`` (N, T, J, 3)."""
+    frames = windows.reshape(-1, *windows.shape[-2:]).astype(np.float64)
+    pairs, lengths = [], []
+    for a in range(frames.shape[1]):
+        distance = np.linalg.norm(frames[:, a + 1:] - frames[:, a:a + 1], axis=-1)  # (F, J - a - 1)
+        for offset in np.flatnonzero(distance.std(axis=0) < tolerance_mm):
+            pairs.append((a, a + 1 + int(offset)))
+            lengths.append(float(distance[:, offset].mean()))
+    joints, centres, radii = [], [], []
+    for j in range(frames.shape[1]):
+        centre, radius, spread = _fit_sphere(frames[:, j])
+        if spread < tolerance_mm:
+            joints.append(j)
+            centres.append(tuple(float(c) for c in centre))
+            radii.append(radius)
+    return RigidLengths(pairs=pairs, lengths_mm=lengths, sphere_joints=joints, sphere_centres_mm=centres, sphere_radii_mm=radii)
+
+
+def measured_lengths(rigid: RigidLengths, positions: np.ndarray, exact: np.ndarray,
+                     tolerance_mm: float = 5.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What an input says about its lengths (positions (B, T, J, 3) mm, exact (B, T, J)).
+
+    Returns the (B, K) pair lengths: medians over the frames where both ends were seen exactly
+    (a subject with other proportions keeps its own; the training length where a pair was never
+    seen); (B,) how much the seen lengths vary (median over pairs of their std, mm; NaN when no
+    pair was seen), which tells an exact observation from a noisy one; and (B, S) whether each
+    fixed-point sphere holds for the input (its exactly seen joints lie on it within ``tolerance_mm``).
+    """
+    a, b = np.array(rigid.pairs).T
+    distance = np.linalg.norm(np.nan_to_num(positions[..., b, :] - positions[..., a, :]), axis=-1)  # (B, T, K)
+    seen = np.where(exact[..., a] & exact[..., b], distance, np.nan)
+    joints = np.array(rigid.sphere_joints, int)
+    off_sphere = np.abs(np.linalg.norm(np.nan_to_num(positions[..., joints, :]) - np.array(rigid.sphere_centres_mm).reshape(-1, 3),
+                                       axis=-1) - np.array(rigid.sphere_radii_mm))  # (B, T, S)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # pairs never seen: all-NaN columns
+        median = np.nanmedian(seen, axis=1)
+        spread = np.nanmedian(np.nanstd(seen, axis=1), axis=1)
+        sphere_error = np.nanmedian(np.where(exact[..., joints], off_sphere, np.nan), axis=1)
+    lengths = np.where(np.isnan(median), np.asarray(rigid.lengths_mm, np.float64), median)
+    return lengths, spread, ~(sphere_error > tolerance_mm)
+
+
+def enforce_rigid_lengths(positions: np.ndarray, movable: np.ndarray, rigid: RigidLengths, *, lengths: np.ndarray | None = None,
+                          anchors: np.ndarray | None = None, spheres: np.ndarray | None = None, iterations: int = 30) -> np.ndarray:
+    """Move joints onto the rigid lengths (Gauss-Seidel over the spheres, then over groups of pairs that share no joint).
+
+    positions (B, T, J, 3) mm; movable (B, T, J) in [0, 1]: how freely each joint moves (0: fixed);
+    lengths (B, K) (default: the training lengths); anchors (B, T, J): the fixed joints a pair may
+    pull towards (default: every fixed joint; pass the exactly seen ones so that noisy joints kept
+    as observed do not drag their neighbours); spheres (B, S): which fixed-point spheres hold
+    (default: all). A pair with no movable end is left alone.
+    """
+    x = positions.astype(np.float32, copy=True)
+    weight = np.asarray(movable, np.float32)
+    usable = (weight > 0) | (weight == 0 if anchors is None else anchors)
+    pairs = np.array(rigid.pairs)
+    target = np.broadcast_to(np.asarray(rigid.lengths_mm if lengths is None else lengths, np.float32), (len(x), len(pairs)))
+    groups = []
+    for group in rigid.colours:
+        a, b = pairs[group].T
+        wa, wb = weight[..., a, None], weight[..., b, None]
+        total = wa + wb
+        on = (total > 0) & usable[..., a, None] & usable[..., b, None]
+        share_a = np.where(on, wa / np.maximum(total, 1e-12), 0.0).astype(np.float32)
+        share_b = np.where(on, wb / np.maximum(total, 1e-12), 0.0).astype(np.float32)
+        groups.append((a, b, share_a, share_b, target[:, None, group, None]))
+    joints = np.array(rigid.sphere_joints, int)
+    centres = np.array(rigid.sphere_centres_mm, np.float32).reshape(-1, 3)
+    radii = np.array(rigid.sphere_radii_mm, np.float32)[:, None]
+    held = np.ones((len(x), len(joints)), bool) if spheres is None else spheres
+    sphere_share = (weight[..., joints] * held[:, None, :])[..., None]  # (B, T, S, 1)
+    for _ in range(iterations):
+        if len(joints):
+            d = x[..., joints, :] - centres
+            x[..., joints, :] -= sphere_share * d * (1.0 - radii / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9))
+        for a, b, share_a, share_b, length in groups:
+            d = x[..., b, :] - x[..., a, :]
+            stretch = d * (1.0 - length / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9))
+            x[..., a, :] += share_a * stretch
+            x[..., b, :] -= share_b * stretch
+    return x.astype(positions.dtype)
