@@ -51,8 +51,10 @@ def main() -> None:
                 f"{value[('linear-interp', 'random-joints-0.4')]:.1f}, PCA {value[('pca', 'random-joints-0.4')]:.1f}); "
                 f"{default_ms:.0f} ms per window on 2 CPU threads")
     rigid = config.get("rigid")
-    rigid_text = (f"The repaired joints are then moved onto the skeleton's {len(rigid['pairs'])} rigid lengths (bones and "
-                  "rigid bodies found in the training data; measured on the input where both ends are seen exactly)."
+    rigid_text = (f"The repaired joints are then moved onto the skeleton's rigid lengths, found in the training data: "
+                  f"{len(rigid['pairs'])} joint pairs (bones and rigid bodies; their lengths measured on the input where "
+                  f"both ends are seen exactly) and {len(rigid.get('sphere_joints', []))} joints at a fixed distance from a "
+                  "fixed point of the root-relative body frame (the knees around the hips, the spine around the root)."
                   if rigid else "")
     limits = "\n## Known limits\n\n" + "\n".join(f"- {limit}" for limit in args.limit) + "\n" if args.limit else ""
     card = f"""# {args.folder.name}

@@ -1,7 +1,7 @@
 """Write the CARD.md of the TCD and Refiner folders from `posefix bench --task forecast` JSON.
 
     posefix bench --task forecast --json runs/forecast.json
-    posefix bench --task pipeline --predictor mlp --refiner runs/refiner-mlp/final --json runs/tuned.json
+    posefix bench --task pipeline --predictor mlp --refiner runs/refiner-mlp/final --corruption leg-arm --json runs/tuned.json
     python scripts/write_forecast_cards.py --forecast runs/forecast.json --tuned runs/tuned.json \
         --tcd-command "..." --refiner-command "..." --tuned-command "..."
 
@@ -93,7 +93,7 @@ gets the shipped Repairer's output instead.
 """
 
 
-def refiner_card(forecast, tuned, command: str, tuned_command: str | None) -> str:
+def refiner_card(forecast, tuned: list, command: str, tuned_commands: list[str]) -> str:
     config = json.loads((ROOT / "cmu25-refiner" / "config.json").read_text())
     training = config["training"]
     base = ("zero-velocity", "constant-velocity", "mlp")
@@ -106,15 +106,18 @@ def refiner_card(forecast, tuned, command: str, tuned_command: str | None) -> st
     speed = [r for r in _speed(forecast) if r["method"].startswith("refiner")]
     ms = speed[0]["value"] if speed else float("nan")
     tuned_section = ""
-    if tuned:
-        name = next(r["method"] for r in _scores(tuned, "clean"))
-        rows = _scores(tuned, "clean") + [r for r in _scores(tuned) if r["corruption"] == "leg-arm" and r["method"].startswith("repairer")]
+    for records, tuned_command in zip(tuned, tuned_commands):
+        name = next(r["method"] for r in _scores(records, "clean"))
+        clean = _value(records, name, "clean")
+        refined = _value(records, f"{name} + refiner", "clean")
+        rows = _scores(records, "clean") + [r for r in _scores(records) if r["corruption"] == "leg-arm" and r["method"].startswith("repairer")]
         rows = [{**r, "method": f"{r['corruption']}: {r['method']}"} for r in rows]
-        tuned_section = f"""
-## Fine-tuned for one predictor (the paper's "retrain it")
+        tuned_section += f"""
+## Fine-tuned for {name} (the paper's "retrain it")
 
-`{tuned_command}` starts from these weights and sees only `{name}`'s forecasts. Its table, from
-`posefix bench --task pipeline --predictor {name} --refiner runs/refiner-{name}/final`:
+`{tuned_command}` starts from these weights and sees only `{name}`'s forecasts: {name} at 1000 ms on clean
+input {clean:.1f} -> {refined:.1f} mm ({100 * (clean - refined) / clean:.1f}% lower). Its table, from
+`posefix bench --task pipeline --predictor {name} --refiner runs/refiner-{name}/final --corruption leg-arm`:
 
 {markdown_table(rows, 'method', 'metric')}
 """
@@ -155,13 +158,16 @@ Oracle rows pick the sample closest to the ground truth per window: not usable a
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--forecast", type=Path, required=True, help="JSON of `posefix bench --task forecast`")
-    parser.add_argument("--tuned", type=Path, help="JSON of the pipeline bench with a fine-tuned Refiner")
+    parser.add_argument("--tuned", type=Path, action="append", default=[],
+                        help="JSON of the pipeline bench with a fine-tuned Refiner (repeat, with one --tuned-command each)")
     parser.add_argument("--tcd-command", required=True)
     parser.add_argument("--refiner-command", required=True)
-    parser.add_argument("--tuned-command")
+    parser.add_argument("--tuned-command", action="append", default=[])
     args = parser.parse_args()
     forecast = json.loads(args.forecast.read_text())
-    tuned = json.loads(args.tuned.read_text()) if args.tuned else None
+    if len(args.tuned) != len(args.tuned_command):
+        parser.error("give one --tuned-command for each --tuned")
+    tuned = [json.loads(path.read_text()) for path in args.tuned]
     (ROOT / "cmu25-tcd" / "CARD.md").write_text(tcd_card(forecast, args.tcd_command))
     (ROOT / "cmu25-refiner" / "CARD.md").write_text(refiner_card(forecast, tuned, args.refiner_command, args.tuned_command))
     print("wrote pretrained/cmu25-tcd/CARD.md and pretrained/cmu25-refiner/CARD.md")
