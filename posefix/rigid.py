@@ -14,7 +14,7 @@ import warnings
 from functools import cached_property
 
 import numpy as np
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, model_validator
 
 
 class RigidLengths(BaseModel):
@@ -23,6 +23,22 @@ class RigidLengths(BaseModel):
     sphere_joints: list[int] = Field(default_factory=list, description="joints at a fixed distance from a fixed point")
     sphere_centres_mm: list[tuple[float, float, float]] = Field(default_factory=list, description="that point, mm")
     sphere_radii_mm: list[float] = Field(default_factory=list, description="that distance, mm")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> "RigidLengths":
+        if len(self.pairs) != len(self.lengths_mm):
+            raise ValueError(f"{len(self.pairs)} rigid pairs but {len(self.lengths_mm)} lengths")
+        if not len(self.sphere_joints) == len(self.sphere_centres_mm) == len(self.sphere_radii_mm):
+            raise ValueError("sphere_joints, sphere_centres_mm and sphere_radii_mm must have one entry per joint")
+        if any(a == b or min(a, b) < 0 for a, b in self.pairs) or any(j < 0 for j in self.sphere_joints):
+            raise ValueError("rigid pairs must join two different joints with non-negative indices")
+        return self
+
+    def check_joints(self, joints: int) -> None:
+        """Raise when a pair or sphere names a joint the skeleton does not have."""
+        used = [j for pair in self.pairs for j in pair] + list(self.sphere_joints)
+        if used and max(used) >= joints:
+            raise ValueError(f"rigid lengths name joint {max(used)}, but the skeleton has {joints} joints")
 
     @cached_property
     def colours(self) -> list[np.ndarray]:

@@ -83,6 +83,19 @@ def test_corrupted_files_and_versions_are_refused(saved):
         Repairer.from_pretrained("nope")
 
 
+def test_rigid_lengths_naming_a_missing_joint_are_refused(saved):
+    _, folder = saved
+    config = json.loads((folder / "config.json").read_text())
+    config["rigid"] = {"pairs": [[0, 30]], "lengths_mm": [100.0]}
+    (folder / "config.json").write_text(json.dumps(config))
+    with pytest.raises(PosefixWeightsError, match="rigid lengths name joint 30, but the skeleton has 25 joints"):
+        Repairer.from_pretrained(folder)
+    config["rigid"] = {"pairs": [[0, 1]], "lengths_mm": []}
+    (folder / "config.json").write_text(json.dumps(config))
+    with pytest.raises(PosefixWeightsError, match="1 rigid pairs but 0 lengths"):
+        Repairer.from_pretrained(folder)
+
+
 def test_shipped_repairer_is_listed_and_loads():
     names = [m["name"] for m in available()]
     assert "cmu25-repairer" in names

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, model_validator
 
 from posefix.baselines import extrapolate_future, interpolation_span, interpolate_missing
 from posefix.diffusion import NetworkConfig, build_network, make_sampler
@@ -49,6 +49,12 @@ class RepairerConfig(DiffusionModelConfig):
     normalisation: Normalisation
     rigid: RigidLengths | None = Field(None, description="joint pairs at a fixed distance in the training data; repaired "
                                        "joints are moved onto those lengths (None: not enforced)")
+
+    @model_validator(mode="after")
+    def _rigid_fits_the_network(self) -> "RepairerConfig":
+        if self.rigid is not None:
+            self.rigid.check_joints(self.network.joints)
+        return self
 
 
 class Repairer(ConditionalDenoiser, RepairStage):
