@@ -108,6 +108,8 @@ def refiner_card(forecast, tuned: list, command: str, tuned_commands: list[str])
     tuned_section = ""
     for records, tuned_command in zip(tuned, tuned_commands):
         name = next(r["method"] for r in _scores(records, "clean"))
+        words = tuned_command.split()
+        run = words[words.index("--out") + 1] if "--out" in words else f"runs/refiner-{name}"
         clean = _value(records, name, "clean")
         refined = _value(records, f"{name} + refiner", "clean")
         rows = _scores(records, "clean") + [r for r in _scores(records) if r["corruption"] == "leg-arm" and r["method"].startswith("repairer")]
@@ -117,7 +119,7 @@ def refiner_card(forecast, tuned: list, command: str, tuned_commands: list[str])
 
 `{tuned_command}` starts from these weights and sees only `{name}`'s forecasts: {name} at 1000 ms on clean
 input {clean:.1f} -> {refined:.1f} mm ({100 * (clean - refined) / clean:.1f}% lower). Its table, from
-`posefix bench --task pipeline --predictor {name} --refiner runs/refiner-{name}/final --corruption leg-arm`:
+`posefix bench --task pipeline --predictor {name} --refiner {run}/final --corruption leg-arm`:
 
 {markdown_table(rows, 'method', 'metric')}
 """
