@@ -93,7 +93,7 @@ def measured_lengths(rigid: RigidLengths, positions: np.ndarray, exact: np.ndarr
     pair was seen), which tells an exact observation from a noisy one; and (B, S) whether each
     fixed-point sphere holds for the input (its exactly seen joints lie on it within ``tolerance_mm``).
     """
-    a, b = np.array(rigid.pairs).T
+    a, b = np.array(rigid.pairs, int).reshape(-1, 2).T
     distance = np.linalg.norm(np.nan_to_num(positions[..., b, :] - positions[..., a, :]), axis=-1)  # (B, T, K)
     seen = np.where(exact[..., a] & exact[..., b], distance, np.nan)
     joints = np.array(rigid.sphere_joints, int)
@@ -121,7 +121,7 @@ def enforce_rigid_lengths(positions: np.ndarray, movable: np.ndarray, rigid: Rig
     x = positions.astype(np.float32, copy=True)
     weight = np.asarray(movable, np.float32)
     usable = (weight > 0) | (weight == 0 if anchors is None else anchors)
-    pairs = np.array(rigid.pairs)
+    pairs = np.array(rigid.pairs, int).reshape(-1, 2)
     target = np.broadcast_to(np.asarray(rigid.lengths_mm if lengths is None else lengths, np.float32), (len(x), len(pairs)))
     groups = []
     for group in rigid.colours:

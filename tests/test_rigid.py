@@ -32,6 +32,8 @@ def test_a_joint_on_a_fixed_point_sphere_is_moved_onto_it_when_the_sphere_holds(
     assert out[0, 0, 0] == pytest.approx([0, 100, 0], abs=1e-4)
     unchanged = enforce_rigid_lengths(positions, np.ones((1, 1, 1)), rigid, spheres=np.zeros((1, 1), bool))
     np.testing.assert_array_equal(unchanged, positions)
+    lengths, spread, holds = measured_lengths(rigid, positions, np.ones((1, 1, 1), bool))
+    assert lengths.shape == (1, 0) and np.isnan(spread[0]) and not holds[0, 0]  # 130 mm from the centre, not 100
 
 
 def test_a_stretched_free_joint_goes_back_onto_the_bone_and_fixed_joints_stay():
