@@ -25,7 +25,7 @@ class RigidLengths(BaseModel):
     sphere_radii_mm: list[float] = Field(default_factory=list, description="that distance, mm")
 
     @model_validator(mode="after")
-    def _consistent(self) -> "RigidLengths":
+    def _consistent(self) -> RigidLengths:
         if len(self.pairs) != len(self.lengths_mm):
             raise ValueError(f"{len(self.pairs)} rigid pairs but {len(self.lengths_mm)} lengths")
         if not len(self.sphere_joints) == len(self.sphere_centres_mm) == len(self.sphere_radii_mm):

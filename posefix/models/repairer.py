@@ -51,7 +51,7 @@ class RepairerConfig(DiffusionModelConfig):
                                        "joints are moved onto those lengths (None: not enforced)")
 
     @model_validator(mode="after")
-    def _rigid_fits_the_network(self) -> "RepairerConfig":
+    def _rigid_fits_the_network(self) -> RepairerConfig:
         if self.rigid is not None:
             self.rigid.check_joints(self.network.joints)
         return self
