@@ -41,6 +41,22 @@ class RigidLengths(BaseModel):
             raise ValueError(f"rigid lengths name joint {max(used)}, but the skeleton has {joints} joints")
 
     @cached_property
+    def pair_index(self) -> np.ndarray:
+        """(K, 2) joint indices of the pairs."""
+        return np.array(self.pairs, int).reshape(-1, 2)
+
+    @cached_property
+    def reference_lengths(self) -> np.ndarray:
+        """(K,) the training lengths, mm."""
+        return np.asarray(self.lengths_mm, np.float32)
+
+    @cached_property
+    def spheres(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(S,) joint indices, (S, 3) centres and (S,) radii (mm) of the fixed-point spheres."""
+        return (np.array(self.sphere_joints, int), np.array(self.sphere_centres_mm, np.float32).reshape(-1, 3),
+                np.array(self.sphere_radii_mm, np.float32))
+
+    @cached_property
     def colours(self) -> list[np.ndarray]:
         """The pairs split into groups that share no joint, so each group is projected at once."""
         groups: list[list[int]] = []
@@ -93,18 +109,17 @@ def measured_lengths(rigid: RigidLengths, positions: np.ndarray, exact: np.ndarr
     pair was seen), which tells an exact observation from a noisy one; and (B, S) whether each
     fixed-point sphere holds for the input (its exactly seen joints lie on it within ``tolerance_mm``).
     """
-    a, b = np.array(rigid.pairs, int).reshape(-1, 2).T
+    a, b = rigid.pair_index.T
     distance = np.linalg.norm(np.nan_to_num(positions[..., b, :] - positions[..., a, :]), axis=-1)  # (B, T, K)
     seen = np.where(exact[..., a] & exact[..., b], distance, np.nan)
-    joints = np.array(rigid.sphere_joints, int)
-    off_sphere = np.abs(np.linalg.norm(np.nan_to_num(positions[..., joints, :]) - np.array(rigid.sphere_centres_mm).reshape(-1, 3),
-                                       axis=-1) - np.array(rigid.sphere_radii_mm))  # (B, T, S)
+    joints, centres, radii = rigid.spheres
+    off_sphere = np.abs(np.linalg.norm(np.nan_to_num(positions[..., joints, :]) - centres, axis=-1) - radii)  # (B, T, S)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # pairs never seen: all-NaN columns
         median = np.nanmedian(seen, axis=1)
         spread = np.nanmedian(np.nanstd(seen, axis=1), axis=1)
         sphere_error = np.nanmedian(np.where(exact[..., joints], off_sphere, np.nan), axis=1)
-    lengths = np.where(np.isnan(median), np.asarray(rigid.lengths_mm, np.float64), median)
+    lengths = np.where(np.isnan(median), rigid.reference_lengths, median)
     return lengths, spread, ~(sphere_error > tolerance_mm)
 
 
@@ -120,9 +135,9 @@ def enforce_rigid_lengths(positions: np.ndarray, movable: np.ndarray, rigid: Rig
     """
     x = positions.astype(np.float32, copy=True)
     weight = np.asarray(movable, np.float32)
-    usable = (weight > 0) | (weight == 0 if anchors is None else anchors)
-    pairs = np.array(rigid.pairs, int).reshape(-1, 2)
-    target = np.broadcast_to(np.asarray(rigid.lengths_mm if lengths is None else lengths, np.float32), (len(x), len(pairs)))
+    usable = np.ones(weight.shape, bool) if anchors is None else (weight > 0) | anchors
+    pairs = rigid.pair_index
+    target = np.broadcast_to(rigid.reference_lengths if lengths is None else lengths.astype(np.float32), (len(x), len(pairs)))
     groups = []
     for group in rigid.colours:
         a, b = pairs[group].T
@@ -132,9 +147,8 @@ def enforce_rigid_lengths(positions: np.ndarray, movable: np.ndarray, rigid: Rig
         share_a = np.where(on, wa / np.maximum(total, 1e-12), 0.0).astype(np.float32)
         share_b = np.where(on, wb / np.maximum(total, 1e-12), 0.0).astype(np.float32)
         groups.append((a, b, share_a, share_b, target[:, None, group, None]))
-    joints = np.array(rigid.sphere_joints, int)
-    centres = np.array(rigid.sphere_centres_mm, np.float32).reshape(-1, 3)
-    radii = np.array(rigid.sphere_radii_mm, np.float32)[:, None]
+    joints, centres, radii = rigid.spheres
+    radii = radii[:, None]
     held = np.ones((len(x), len(joints)), bool) if spheres is None else spheres
     sphere_share = (weight[..., joints] * held[:, None, :])[..., None]  # (B, T, S, 1)
     for _ in range(iterations):

@@ -199,7 +199,7 @@ class Repairer(ConditionalDenoiser, RepairStage):
             lengths, spread, spheres = measured_lengths(self.config.rigid, values, exact, RIGID_TOLERANCE_MM)
             # Joints said to be exact whose bones still stretch are noisy: neither measured nor anchors.
             noisy = spread > RIGID_TOLERANCE_MM
-            lengths = np.where(noisy[:, None], np.asarray(self.config.rigid.lengths_mm), lengths)
+            lengths = np.where(noisy[:, None], self.config.rigid.reference_lengths, lengths)
             exact = exact & ~noisy[:, None, None]
             projected = enforce_rigid_lengths(repaired, 1 - keep[..., 0], self.config.rigid, lengths=lengths, anchors=exact,
                                               spheres=spheres | noisy[:, None])
