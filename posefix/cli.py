@@ -301,6 +301,8 @@ def train_repairer_command(
     init: Optional[str] = typer.Option(None, help="Start from this Repairer (name or folder); its network settings are kept."),
     balance_actions: bool = typer.Option(False, "--balance-actions", help="Draw windows so that every action of the train split is equally likely."),
     warmup: int = typer.Option(300, help="Warm-up steps of the learning rate."),
+    end_weight: float = typer.Option(0.0, help="Extra loss weight on the last frame, halving per frame before it "
+                                     "(the frames a forecaster reads most; 0 weighs every frame alike)."),
 ):
     """Train a Repairer on the train split only (P1 windows, every corruption pattern, mirroring).
 
@@ -312,7 +314,7 @@ def train_repairer_command(
                          lr=lr, width=width, depth=depth, seed=seed, device=device, threads=threads, network=network,
                          stride=stride, phases=phase, checkpoint_every=checkpoint_every, window=window,
                          future_frames=future_frames, future_decay=future_decay, init=init,
-                         balance_actions=balance_actions, warmup=warmup)
+                         balance_actions=balance_actions, warmup=warmup, end_weight=end_weight)
     final = train_repairer(config, resume=resume)
     console.print(f"wrote {final}")
 

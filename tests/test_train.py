@@ -15,10 +15,11 @@ TINY = dict(iterations=4, batch_size=4, width=16, depth=1, heads=2, network="fra
 
 
 def test_training_writes_checkpoints_a_loadable_model_and_resumes(tmp_path, data_root):
-    config = TrainConfig(data=str(data_root), out=str(tmp_path / "run"), **TINY)
+    config = TrainConfig(data=str(data_root), out=str(tmp_path / "run"), end_weight=2.0, **TINY)
     final = train_repairer(config, progress=False)
     model = Repairer.from_pretrained(final)
     assert model.config.training["iterations"] == 4 and model.config.network.width == 16
+    assert model.config.training["end_weight"] == 2.0
     assert (tmp_path / "run" / "checkpoint.safetensors").is_file()
     log = (tmp_path / "run" / "train.log").read_text().splitlines()
     assert len(log) == 2 and '"loss"' in log[0]
@@ -50,3 +51,12 @@ def test_balanced_weights_make_every_action_equally_likely():
 
     weights = balanced_weights(np.array(["walking", "walking", "walking", "jumping"]))
     assert weights == pytest.approx([1 / 6, 1 / 6, 1 / 6, 1 / 2])
+
+
+def test_end_weight_counts_the_last_frames_more_and_halves_per_frame():
+    from posefix.train.repairer import frame_weights
+
+    assert frame_weights(50, 0.0).tolist() == [1.0] * 50
+    assert frame_weights(5, 4.0).tolist() == [1.25, 1.5, 2.0, 3.0, 5.0]
+    with pytest.raises(ValueError, match="end_weight"):
+        TrainConfig(end_weight=-1.0)

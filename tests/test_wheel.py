@@ -3,6 +3,7 @@
 import os
 import subprocess
 import sys
+import sysconfig
 import venv
 import zipfile
 from pathlib import Path
@@ -27,14 +28,22 @@ def test_wheel_ships_adapters_pretrained_and_data(wheel):
     assert "posefix/pretrained/cmu25-repairer/config.json" in names
     assert "posefix/skeletons/cmu38.json" in names and "posefix/data/cmu25_walking.npz" in names
     assert not any(name.startswith(("adapters/", "pretrained/", "tests/")) for name in names)
+    metadata = zipfile.ZipFile(wheel).read(next(n for n in names if n.endswith(".dist-info/METADATA"))).decode()
+    required = {line.split(":", 1)[1].split(";")[0].strip().split(">")[0].split("=")[0].split("[")[0].strip()
+                for line in metadata.splitlines() if line.startswith("Requires-Dist:") and "extra ==" not in line}
+    assert {"torch", "numpy", "pydantic", "typer", "safetensors", "scipy", "matplotlib"} <= required
 
 
 def test_wheel_installs_and_runs_in_a_clean_venv(wheel, tmp_path):
     env_dir = tmp_path / "venv"
     venv.create(env_dir, with_pip=True)
     python = env_dir / "bin" / "python"
-    # torch==2.13.0 is the CPU build on this machine's disk; the rest comes from the package index.
-    install = subprocess.run([str(python), "-m", "pip", "install", "--quiet", "torch==2.13.0", str(wheel)],
+    # The dependencies (torch is hundreds of MB) come from this environment through a path entry,
+    # which does not run its .pth files, so the editable checkout stays invisible; only the wheel installs.
+    site_dir = subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                              capture_output=True, text=True, check=True).stdout.strip()
+    Path(site_dir, "dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    install = subprocess.run([str(python), "-m", "pip", "install", "--quiet", "--no-deps", "--no-index", str(wheel)],
                              capture_output=True, text=True)
     assert install.returncode == 0, install.stderr[-2000:]
     code = ("import posefix; from posefix.adapters import ZeroVelocity; from posefix import Repairer; "

@@ -38,6 +38,8 @@ class TrainConfig(LoopConfig):
     future_decay: float | None = Field(None, description="first guess of the future frames: damped velocity with this decay")
     init: str | None = Field(None, description="start from this Repairer's weights (name or folder) instead of at random")
     balance_actions: bool = Field(False, description="draw windows so that every action of the train split is equally likely")
+    end_weight: float = Field(0.0, ge=0.0, description="extra loss weight on the last frames (halving per frame back from the "
+                              "end): a forecaster reads those most, and they have no later observation to go by")
 
 
 def estimate_normalisation(windows: np.ndarray, rng: np.random.Generator, skeleton: str, count: int = 3000,
@@ -62,9 +64,16 @@ def estimate_normalisation(windows: np.ndarray, rng: np.random.Generator, skelet
     return Normalisation(mean_pose=mean_pose.tolist(), position_scale=position_scale, residual_scale_by_span=table)
 
 
-def loss_on_batch(model: Repairer, network, batch, schedule: CosineSchedule, generator: torch.Generator, device) -> torch.Tensor:
-    """x0-space MSE of the correction, weighted by clamp(SNR, 1, 5); missing and observed
-    entries are averaged separately so that noisy windows do not drown the occluded ones."""
+def frame_weights(frames: int, end_weight: float) -> torch.Tensor:
+    """(T,) loss weight per frame: 1, plus ``end_weight`` on the last frame, halving per frame before it."""
+    back = torch.arange(frames - 1, -1, -1, dtype=torch.float32)
+    return 1.0 + end_weight * 0.5**back
+
+
+def loss_on_batch(model: Repairer, network, batch, schedule: CosineSchedule, generator: torch.Generator, device,
+                  end_weight: float = 0.0) -> torch.Tensor:
+    """x0-space MSE of the correction, weighted by clamp(SNR, 1, 5) and per frame (``frame_weights``);
+    missing and observed entries are averaged separately so that noisy windows do not drown the occluded ones."""
     clean = torch.from_numpy(batch.clean).to(device)
     guess = torch.from_numpy(batch.guess).to(device)
     mask = torch.from_numpy(batch.mask.astype(np.float32)).to(device)
@@ -78,7 +87,9 @@ def loss_on_batch(model: Repairer, network, batch, schedule: CosineSchedule, gen
     x0 = model.predict_clean(x_t, t, guess, mask, confidence, network=network)
     weight = (a**2 / s**2).clamp(1.0, 5.0).view(-1, 1, 1)
     squared = weight * ((x0 - target) ** 2).mean(dim=-1)  # (B, T, J)
-    missing = 1.0 - mask
+    per_frame = frame_weights(clean.shape[1], end_weight).to(device).view(1, -1, 1)
+    missing = (1.0 - mask) * per_frame
+    mask = mask * per_frame
     return (squared * missing).sum() / missing.sum().clamp(min=1) + (squared * mask).sum() / mask.sum().clamp(min=1)
 
 
@@ -106,8 +117,12 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
         initial = source.network.state_dict()
         if net_config.kind == "frames":
             initial = resize_frames(initial, config.window)
+    sampler = {}
+    if config.init:
+        # A fine-tune keeps the sampler its starting point was tuned for.
+        sampler = dict(default_steps=source.config.default_steps, default_samples=source.config.default_samples)
     model = Repairer(RepairerConfig(window=config.window, future_frames=config.future_frames, future_decay=config.future_decay,
-                                    network=net_config, normalisation=norm, rigid=find_rigid_lengths(windows[::7])))
+                                    network=net_config, normalisation=norm, rigid=find_rigid_lengths(windows[::7]), **sampler))
     if initial is not None:
         model.network.load_state_dict(initial)
     network = model.network.to(device)
@@ -119,7 +134,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
         pick = windows[index]
         batch = repair_batch(augment(pick, rng, "cmu25", config.mirror, config.max_rotation_deg), rng, "cmu25",
                              future_frames=config.future_frames, future_decay=config.future_decay)
-        return loss_on_batch(model, net, batch, schedule, generator, device)
+        return loss_on_batch(model, net, batch, schedule, generator, device, end_weight=config.end_weight)
 
     out.mkdir(parents=True, exist_ok=True)
     if rank == 0:
@@ -133,7 +148,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
             "data": "CMU-Mocap train split (protocol P1: 25 fps, cmu25)",
             "iterations": config.iterations, "batch_size": config.batch_size * world, "processes": world,
             "wall_time_s": round(elapsed, 1), "machine": f"{platform.machine()}, {torch.get_num_threads()} threads, {device}",
-            "seed": config.seed, "initialised_from": config.init,
+            "seed": config.seed, "initialised_from": config.init, "end_weight": config.end_weight,
         }})
         model.save_pretrained(out / "final")
     if world > 1:
