@@ -40,6 +40,7 @@ def main() -> None:
     repair = json.loads(args.repair.read_text())
     speed = json.loads(args.speed.read_text())
     rade = [r for r in repair if r["metric"] == "r-ADE"]
+    last_frame = [r for r in repair if r["metric"] == "r-ADE last frame"]
     observed = [r for r in repair if r["metric"] == "observed error"]
     value = {(r["method"], r["corruption"]): r["value"] for r in rade}
     default = f"ddim {config['default_steps']} steps x {config['default_samples']} samples"
@@ -56,6 +57,9 @@ def main() -> None:
                   f"both ends are seen exactly) and {len(rigid.get('sphere_joints', []))} joints at a fixed distance from a "
                   "fixed point of the root-relative body frame (the knees around the hips, the spine around the root)."
                   if rigid else "")
+    last_frame_text = ("\nThe same, in the last frame of each window only: no later observation to go by, and the frame a "
+                       "forecaster reads most.\n\n" + markdown_table(last_frame, "method", "corruption") + "\n"
+                       if last_frame else "")
     limits = "\n## Known limits\n\n" + "\n".join(f"- {limit}" for limit in args.limit) + "\n" if args.limit else ""
     card = f"""# {args.folder.name}
 
@@ -83,7 +87,7 @@ r-ADE (mm) on the joints missing in the input. Repairer rows are deployable: the
 and is not usable at run time.
 
 {markdown_table(rade, 'method', 'corruption')}
-
+{last_frame_text}
 Error (mm) on observed but noisy joints, before (input) and after repair:
 
 {markdown_table(observed, 'method', 'corruption')}

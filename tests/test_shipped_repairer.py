@@ -61,3 +61,11 @@ def test_repaired_joints_keep_the_rigid_lengths_and_observed_joints_stay(data_ro
     np.testing.assert_allclose(kept.uncertainty, free.uncertainty, atol=1e-3)
     error = lambda result: np.linalg.norm(result.positions - window, axis=-1)[~broken.mask].mean()  # noqa: E731
     assert error(kept) < error(free)
+
+
+def test_last_frame_is_scored_apart_and_is_the_hardest(records):
+    # The last frame has no later observation: it is harder than the window on average, and still
+    # better repaired than by holding the last observation (what linear interpolation does there).
+    for pattern in ("random-joints-0.4", "leg-arm"):
+        last = value(records, "repairer", pattern, "r-ADE last frame")
+        assert value(records, "repairer", pattern) < last < value(records, "linear-interp", pattern, "r-ADE last frame")

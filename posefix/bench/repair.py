@@ -42,13 +42,17 @@ def run_repair_bench(
     steps: int | None = None,
     on_progress=None,
 ) -> list[Record]:
-    """Records of r-ADE (missing joints) and, for noisy patterns, the error on observed joints before/after."""
+    """Records of r-ADE (missing joints; over all frames and in the last frame only) and, for noisy patterns,
+    the error on observed joints before/after."""
     clean = windows.windows
     records: list[Record] = []
     common = dict(n_windows=len(clean), task="repair", protocol=windows.protocol)
     for pattern in patterns:
         observed, mask = corrupt_windows(clean, pattern, windows.skeleton, seed)
         missing = ~mask
+        # The last frame has no later observation to go by, and it is the frame a forecaster reads most.
+        last_missing = np.zeros_like(missing)
+        last_missing[:, -1] = missing[:, -1]
         noisy = pattern in NOISY_PATTERNS
         if noisy:
             records.append(Record("input (no repair)", pattern, "observed error", _mean_error(np.nan_to_num(observed), clean, mask), seconds=0.0, **common))
@@ -64,6 +68,8 @@ def run_repair_bench(
                     result = method.repair(observed, mask)
                 seconds = time.perf_counter() - start
                 records.append(Record(label, pattern, "r-ADE", _mean_error(result.positions, clean, missing), seconds=seconds, **common))
+                records.append(Record(label, pattern, "r-ADE last frame", _mean_error(result.positions, clean, last_missing),
+                                      seconds=seconds, **common))
                 if noisy:
                     records.append(Record(label, pattern, "observed error", _mean_error(result.positions, clean, mask), seconds=seconds, **common))
                 if result.samples is not None and len(result.samples) > 1:

@@ -10,6 +10,10 @@ from posefix.bench.records import Record, pivot_table
 def repair_tables(records: list[Record]) -> list[Table]:
     tables = [pivot_table([r for r in records if r.metric == "r-ADE"], "r-ADE (mm) on the joints missing in the input",
                           rows="method", columns="corruption")]
+    last = [r for r in records if r.metric == "r-ADE last frame"]
+    if last:
+        tables.append(pivot_table(last, "r-ADE (mm) in the last frame only (no later observation; what a forecaster reads most)",
+                                  rows="method", columns="corruption"))
     observed = [r for r in records if r.metric == "observed error"]
     if observed:
         tables.append(pivot_table(observed, "error (mm) on observed, noisy joints: input vs after repair",
