@@ -6,9 +6,11 @@ import sys
 import sysconfig
 import venv
 import zipfile
+from email.parser import Parser
 from pathlib import Path
 
 import pytest
+from packaging.requirements import Requirement
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -28,9 +30,8 @@ def test_wheel_ships_adapters_pretrained_and_data(wheel):
     assert "posefix/pretrained/cmu25-repairer/config.json" in names
     assert "posefix/skeletons/cmu38.json" in names and "posefix/data/cmu25_walking.npz" in names
     assert not any(name.startswith(("adapters/", "pretrained/", "tests/")) for name in names)
-    metadata = zipfile.ZipFile(wheel).read(next(n for n in names if n.endswith(".dist-info/METADATA"))).decode()
-    required = {line.split(":", 1)[1].split(";")[0].strip().split(">")[0].split("=")[0].split("[")[0].strip()
-                for line in metadata.splitlines() if line.startswith("Requires-Dist:") and "extra ==" not in line}
+    metadata = Parser().parsestr(zipfile.ZipFile(wheel).read(next(n for n in names if n.endswith(".dist-info/METADATA"))).decode())
+    required = {Requirement(line).name for line in metadata.get_all("Requires-Dist") if "extra ==" not in line}
     assert {"torch", "numpy", "pydantic", "typer", "safetensors", "scipy", "matplotlib"} <= required
 
 
