@@ -13,6 +13,7 @@ from typing import Optional
 
 import numpy as np
 import typer
+from pydantic import ValidationError
 from rich.console import Console
 
 from posefix.errors import PosefixError, PosefixInputError
@@ -346,8 +347,8 @@ def train_refiner_command(
     tuning = predictor is not None
     config = TrainRefinerConfig(data=str(data) if data else None, out=str(out), predictor=predictor,
                                 init=init or ("cmu25-refiner" if tuning else "cmu25-repairer"),
-                                iterations=iterations or (1500 if tuning else 4000), batch_size=batch_size,
-                                lr=lr or (2e-4 if tuning else 5e-4), warmup=100 if tuning else 300, seed=seed,
+                                iterations=iterations if iterations is not None else (1500 if tuning else 4000), batch_size=batch_size,
+                                lr=lr if lr is not None else (2e-4 if tuning else 5e-4), warmup=100 if tuning else 300, seed=seed,
                                 device=device, threads=threads)
     final = train_refiner(config, resume=resume)
     console.print(f"wrote {final}")
@@ -431,6 +432,11 @@ def main() -> None:
         app()
     except PosefixError as exc:
         err_console.print(f"[red]error:[/red] {exc}", highlight=False)
+        sys.exit(2)
+    except ValidationError as exc:
+        # A setting the options accept but the config does not (a negative weight, say): name the option.
+        reasons = "; ".join(f"--{'.'.join(map(str, e['loc'])).replace('_', '-')}: {e['msg']}" for e in exc.errors())
+        err_console.print(f"[red]error:[/red] {reasons}", highlight=False)
         sys.exit(2)
 
 

@@ -68,6 +68,8 @@ def test_convert_corrupt_repair_predict_plot(tmp_path, data_root, clean_file):
         (("predict", "{occluded}"), "no repair stage"),
         (("convert", "{text}"), "values a line"),
         (("plot", "{clean}", "-o", "{tmp}/x.jpg"), ".png"),
+        (("train", "repairer", "--end-weight", "-1", "--out", "{tmp}/run"), "--end-weight: Input should be greater"),
+        (("train", "refiner", "--iterations", "0", "--out", "{tmp}/run"), "--iterations: Input should be greater"),
     ],
 )
 def test_bad_input_exits_2_with_one_line_reason(tmp_path, clean_file, args, message):

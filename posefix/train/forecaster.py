@@ -20,9 +20,9 @@ from posefix.train.windows import training_windows
 class TrainForecasterConfig(BaseModel):
     data: str | None = Field(None, description="CMU-Mocap folder with train/")
     out: str = "runs/forecaster"
-    iterations: int = 6000
-    batch_size: int = 64
-    lr: float = 1e-3
+    iterations: int = Field(6000, ge=1)
+    batch_size: int = Field(64, ge=1)
+    lr: float = Field(1e-3, gt=0)
     width: int = 256
     depth: int = 4
     stride: int = 2

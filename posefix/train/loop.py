@@ -30,20 +30,20 @@ class LoopConfig(BaseModel):
 
     data: str | None = Field(None, description="CMU-Mocap folder with train/ (default ../shared/data/cmu_mocap)")
     out: str = "runs/model"
-    iterations: int = 4000
-    batch_size: int = 32
-    lr: float = 1e-3
-    weight_decay: float = 0.01
-    warmup: int = 300
-    ema: float = 0.999
-    stride: int = 2
+    iterations: int = Field(4000, ge=1)
+    batch_size: int = Field(32, ge=1)
+    lr: float = Field(1e-3, gt=0)
+    weight_decay: float = Field(0.01, ge=0)
+    warmup: int = Field(300, ge=1)
+    ema: float = Field(0.999, ge=0, lt=1)
+    stride: int = Field(2, ge=1)
     phases: list[float] = [0.0, 0.2, 0.4, 0.6, 0.8]
     mirror: bool = True
     seed: int = 0
     device: str = "cpu"
-    checkpoint_every: int = 500
-    log_every: int = 50
-    threads: int | None = None
+    checkpoint_every: int = Field(500, ge=1)
+    log_every: int = Field(50, ge=1)
+    threads: int | None = Field(None, ge=1)
 
 
 def distributed() -> tuple[int, int]:

@@ -27,7 +27,7 @@ from posefix.train.windows import augment, balanced_weights, repair_batch, train
 
 class TrainConfig(LoopConfig):
     out: str = "runs/repairer"
-    iterations: int = 12000
+    iterations: int = Field(12000, ge=1)
     network: str = "mixer"
     width: int = 256
     depth: int = 8

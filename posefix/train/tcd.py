@@ -25,15 +25,15 @@ class TrainTCDConfig(BaseModel):
     short: str | None = Field(None, description="an already trained short-term block (folder); trained first when absent")
     long: str | None = Field(None, description="an already trained long-term block (folder); trained when absent")
     init: str = Field("cmu25-repairer", description="the Repairer both blocks start from")
-    short_iterations: int = 3000
-    long_iterations: int = 3000
-    lr: float = 5e-4
-    batch_size: int = 32
-    stride: int = 2
+    short_iterations: int = Field(3000, ge=1)
+    long_iterations: int = Field(3000, ge=1)
+    lr: float = Field(5e-4, gt=0)
+    batch_size: int = Field(32, ge=1)
+    stride: int = Field(2, ge=1)
     phases: list[float] = [0.0, 0.2, 0.4, 0.6, 0.8]
     seed: int = 0
     device: str = "cpu"
-    threads: int | None = None
+    threads: int | None = Field(None, ge=1)
 
 
 def train_tcd(config: TrainTCDConfig, *, resume: bool = False, progress: bool = True) -> Path:
