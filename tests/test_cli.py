@@ -4,6 +4,7 @@ import sys
 import numpy as np
 import pytest
 
+from posefix.corrupt import corrupt
 from posefix.io import load, save
 
 POSEFIX = [sys.executable, "-m", "posefix.cli"]
@@ -72,11 +73,11 @@ def test_convert_corrupt_repair_predict_plot(tmp_path, data_root, clean_file):
         (("train", "refiner", "--iterations", "0", "--out", "{tmp}/run"), "--iterations: Input should be greater"),
     ],
 )
-def test_bad_input_exits_2_with_one_line_reason(tmp_path, clean_file, args, message):
+def test_bad_input_exits_2_with_one_line_reason(tmp_path, clean_file, walking, args, message):
     text = tmp_path / "notes.npz"
     text.write_text("1,2,3\n")
-    occluded = tmp_path / "occluded.npz"
-    run("corrupt", clean_file, "--pattern", "leg-arm", "-o", occluded)
+    broken = corrupt(walking.positions, "leg-arm", np.random.default_rng(0), walking.skeleton)
+    occluded = save(tmp_path / "occluded.npz", walking.with_positions(broken.positions, broken.mask))
     names = {"missing": tmp_path / "nope.npz", "text": text, "clean": clean_file, "occluded": occluded, "tmp": tmp_path}
     before = clean_file.read_bytes()
     out = run(*[a.format(**names) for a in args])
