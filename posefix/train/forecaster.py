@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 import torch
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, PositiveFloat, PositiveInt
 
 from posefix import skeletons
 from posefix.io.dataset import find_data_root
@@ -20,9 +20,9 @@ from posefix.train.windows import training_windows
 class TrainForecasterConfig(BaseModel):
     data: str | None = Field(None, description="CMU-Mocap folder with train/")
     out: str = "runs/forecaster"
-    iterations: int = Field(6000, ge=1)
-    batch_size: int = Field(64, ge=1)
-    lr: float = Field(1e-3, gt=0)
+    iterations: PositiveInt = 6000
+    batch_size: PositiveInt = 64
+    lr: PositiveFloat = 1e-3
     width: int = 256
     depth: int = 4
     stride: int = 2

@@ -16,7 +16,7 @@ from typing import Callable
 import numpy as np
 import torch
 import torch.distributed as dist
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, NonNegativeFloat, PositiveFloat, PositiveInt
 
 from posefix.hub import load_state, save_state
 from posefix.train.progress import TrainingProgress
@@ -30,20 +30,20 @@ class LoopConfig(BaseModel):
 
     data: str | None = Field(None, description="CMU-Mocap folder with train/ (default ../shared/data/cmu_mocap)")
     out: str = "runs/model"
-    iterations: int = Field(4000, ge=1)
-    batch_size: int = Field(32, ge=1)
-    lr: float = Field(1e-3, gt=0)
-    weight_decay: float = Field(0.01, ge=0)
-    warmup: int = Field(300, ge=1)
+    iterations: PositiveInt = 4000
+    batch_size: PositiveInt = 32
+    lr: PositiveFloat = 1e-3
+    weight_decay: NonNegativeFloat = 0.01
+    warmup: PositiveInt = 300
     ema: float = Field(0.999, ge=0, lt=1)
-    stride: int = Field(2, ge=1)
+    stride: PositiveInt = 2
     phases: list[float] = [0.0, 0.2, 0.4, 0.6, 0.8]
     mirror: bool = True
     seed: int = 0
     device: str = "cpu"
-    checkpoint_every: int = Field(500, ge=1)
-    log_every: int = Field(50, ge=1)
-    threads: int | None = Field(None, ge=1)
+    checkpoint_every: PositiveInt = 500
+    log_every: PositiveInt = 50
+    threads: PositiveInt | None = None
 
 
 def distributed() -> tuple[int, int]:

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.distributed as dist
-from pydantic import Field
+from pydantic import Field, PositiveFloat, PositiveInt
 
 from posefix.baselines import interpolate_missing
 from posefix.diffusion.networks import resize_frames
@@ -39,8 +39,8 @@ class TrainRefinerConfig(LoopConfig):
     forecasts: list[str] = Field(list(GENERIC), description="forecast sources (posefix.train.forecasts.FAMILY, 'mlp')")
     predictor: str | None = Field(None, description="fine-tune on this predictor's forecasts alone (name or MODULE:FACTORY)")
     init: str = Field("cmu25-repairer", description="weights to start from: a Repairer or a Refiner (name or folder)")
-    iterations: int = Field(4000, ge=1)
-    lr: float = Field(5e-4, gt=0)
+    iterations: PositiveInt = 4000
+    lr: PositiveFloat = 5e-4
     corrupted_fraction: float = Field(0.5, description="share of windows whose observation is corrupted then interpolated")
     strengths: list[float] = Field([0.5, 0.7, 0.85, 1.0], description="default strengths to choose from, on train windows "
                                    "after training (empty: keep the default)")

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.distributed as dist
-from pydantic import Field
+from pydantic import Field, NonNegativeFloat, PositiveInt
 
 from posefix.baselines import interpolation_span
 from posefix.diffusion import CosineSchedule, NetworkConfig
@@ -27,7 +27,7 @@ from posefix.train.windows import augment, balanced_weights, repair_batch, train
 
 class TrainConfig(LoopConfig):
     out: str = "runs/repairer"
-    iterations: int = Field(12000, ge=1)
+    iterations: PositiveInt = 12000
     network: str = "mixer"
     width: int = 256
     depth: int = 8
@@ -38,7 +38,7 @@ class TrainConfig(LoopConfig):
     future_decay: float | None = Field(None, description="first guess of the future frames: damped velocity with this decay")
     init: str | None = Field(None, description="start from this Repairer's weights (name or folder) instead of at random")
     balance_actions: bool = Field(False, description="draw windows so that every action of the train split is equally likely")
-    end_weight: float = Field(0.0, ge=0.0, description="extra loss weight on the last frames (halving per frame back from the "
+    end_weight: NonNegativeFloat = Field(0.0, description="extra loss weight on the last frames (halving per frame back from the "
                               "end): a forecaster reads those most, and they have no later observation to go by")
 
 
@@ -109,17 +109,15 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
                                   future_decay=config.future_decay)
     net_config = NetworkConfig(kind=config.network, frames=config.window, joints=windows.shape[2], width=config.width,
                                depth=config.depth, heads=config.heads)
-    initial = None
+    initial, sampler = None, {}
     if config.init:
-        # Start from trained weights (a Repairer of another window length keeps everything but its frame table).
+        # Start from trained weights (a Repairer of another window length keeps everything but its frame table),
+        # and keep the sampler they were tuned for.
         source = Repairer.from_pretrained(config.init)
         net_config = source.config.network.model_copy(update={"frames": config.window})
         initial = source.network.state_dict()
         if net_config.kind == "frames":
             initial = resize_frames(initial, config.window)
-    sampler = {}
-    if config.init:
-        # A fine-tune keeps the sampler its starting point was tuned for.
         sampler = dict(default_steps=source.config.default_steps, default_samples=source.config.default_samples)
     model = Repairer(RepairerConfig(window=config.window, future_frames=config.future_frames, future_decay=config.future_decay,
                                     network=net_config, normalisation=norm, rigid=find_rigid_lengths(windows[::7]), **sampler))

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, PositiveFloat, PositiveInt
 
 from posefix.models.refiner import Refiner
 from posefix.models.repairer import Repairer
@@ -25,15 +25,15 @@ class TrainTCDConfig(BaseModel):
     short: str | None = Field(None, description="an already trained short-term block (folder); trained first when absent")
     long: str | None = Field(None, description="an already trained long-term block (folder); trained when absent")
     init: str = Field("cmu25-repairer", description="the Repairer both blocks start from")
-    short_iterations: int = Field(3000, ge=1)
-    long_iterations: int = Field(3000, ge=1)
-    lr: float = Field(5e-4, gt=0)
-    batch_size: int = Field(32, ge=1)
-    stride: int = Field(2, ge=1)
+    short_iterations: PositiveInt = 3000
+    long_iterations: PositiveInt = 3000
+    lr: PositiveFloat = 5e-4
+    batch_size: PositiveInt = 32
+    stride: PositiveInt = 2
     phases: list[float] = [0.0, 0.2, 0.4, 0.6, 0.8]
     seed: int = 0
     device: str = "cpu"
-    threads: int | None = Field(None, ge=1)
+    threads: PositiveInt | None = None
 
 
 def train_tcd(config: TrainTCDConfig, *, resume: bool = False, progress: bool = True) -> Path:
