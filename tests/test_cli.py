@@ -89,7 +89,9 @@ def test_bad_input_exits_2_with_one_line_reason(tmp_path, clean_file, walking, a
 
 def test_bench_quick_repair_and_forecast(tmp_path):
     json_path = tmp_path / "bench.json"
-    out = run("bench", "--task", "repair", "--quick", "--model", "none", "--json", json_path)
+    # Two patterns keep it quick; test_bench runs the baselines over every pattern.
+    out = run("bench", "--task", "repair", "--quick", "--model", "none", "--corruption", "leg-arm", "--corruption", "missing-frames",
+              "--json", json_path)
     assert out.returncode == 0, out.stderr
     assert "linear-interp" in out.stdout and "missing-frames" in out.stdout
     import json
@@ -97,7 +99,7 @@ def test_bench_quick_repair_and_forecast(tmp_path):
     records = json.loads(json_path.read_text())
     assert {r["method"] for r in records} >= {"linear-interp", "pca"}
     assert all({"method", "corruption", "metric", "value", "n_windows", "seconds"} <= set(r) for r in records)
-    out = run("bench", "--task", "forecast", "--quick", "--model", "none", "--tcd", "none")
+    out = run("bench", "--task", "forecast", "--quick", "--model", "none", "--tcd", "none", "--corruption", "leg-arm")
     assert out.returncode == 0, out.stderr
     assert "zero-velocity" in out.stdout and "1000 ms" in out.stdout
     assert "zero-velocity + refiner" in out.stdout and "speed at batch 1" in out.stdout
