@@ -45,16 +45,61 @@ def interpolate_missing(positions: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return out.reshape(positions.shape)
 
 
+def damped_travel(steps: np.ndarray, decay: float) -> np.ndarray:
+    """How many last steps' worth a damped-velocity continuation has moved after ``steps`` frames:
+    each frame moves ``decay`` times the previous frame's step (1.0: constant velocity)."""
+    steps = np.asarray(steps, dtype=np.float32)
+    return steps if decay == 1.0 else (decay * (1 - decay**steps) / (1 - decay)).astype(np.float32)
+
+
 def extrapolate_future(guess: np.ndarray, future_frames: int, decay: float) -> np.ndarray:
     """Replace the last ``future_frames`` frames of (..., T, J, 3) by a damped-velocity continuation of
     the frame before them: each frame moves by ``decay`` times the previous frame's step."""
     out = np.array(guess, dtype=np.float32, copy=True)
     start = out.shape[-3] - future_frames
     last, previous = out[..., start - 1:start, :, :], out[..., start - 2:start - 1, :, :]
-    steps = np.arange(1, future_frames + 1, dtype=np.float32).reshape(-1, 1, 1)
-    travelled = steps if decay == 1.0 else decay * (1 - decay**steps) / (1 - decay)
+    travelled = damped_travel(np.arange(1, future_frames + 1), decay).reshape(-1, 1, 1)
     out[..., start:, :, :] = last + travelled * (last - previous)
     return out
+
+
+def extrapolate_edges(guess: np.ndarray, mask: np.ndarray, decay: float) -> np.ndarray:
+    """Continue each joint's motion into the gaps at the two ends of (..., T, J, 3) instead of holding
+    its first and last observations: a damped-velocity continuation (``damped_travel``) of the step
+    between the edge observation and the guess next to it. Interior gaps are left as they are."""
+    out = np.array(guess, dtype=np.float32, copy=True)
+    shape = out.shape
+    flat = out.reshape((-1,) + shape[-3:])
+    seen = np.asarray(mask, dtype=bool).reshape(flat.shape[:-1])
+    frames = flat.shape[1]
+    index = np.arange(frames)[None, :, None]
+    last = np.where(seen, index, -1).max(axis=1)  # (N, J); -1: never seen
+    first = np.where(seen, index, frames).min(axis=1)
+    for edge, neighbour, ahead, valid in (
+        (last, last - 1, index - last[:, None], last >= 1),              # trailing gap
+        (first, first + 1, first[:, None] - index, first <= frames - 2),  # leading gap
+    ):
+        at = np.clip(edge, 0, frames - 1)[:, None, :, None]
+        nxt = np.clip(neighbour, 0, frames - 1)[:, None, :, None]
+        anchor = np.take_along_axis(flat, at, axis=1)
+        step = anchor - np.take_along_axis(flat, nxt, axis=1)
+        inside = (ahead > 0) & valid[:, None, :]
+        continued = anchor + damped_travel(np.maximum(ahead, 0), decay)[..., None] * step
+        flat = np.where(inside[..., None], continued, flat)
+    return flat.reshape(shape)
+
+
+def first_guess(observed: np.ndarray, mask: np.ndarray, *, edge_decay: float | None = None, future_frames: int = 0,
+                future_decay: float | None = None) -> np.ndarray:
+    """The Repairer's first guess: linear interpolation of the observed joints; with ``edge_decay``, the
+    gaps at the window's ends continue the motion (``extrapolate_edges``); with ``future_decay``, the last
+    ``future_frames`` frames (a forecasting block) continue the frame before them."""
+    guess = interpolate_missing(observed, mask).astype(np.float32)
+    if edge_decay is not None:
+        guess = extrapolate_edges(guess, mask, edge_decay)
+    if future_frames and future_decay is not None:
+        guess = extrapolate_future(guess, future_frames, future_decay)
+    return guess
 
 
 def interpolation_span(mask: np.ndarray) -> np.ndarray:

@@ -299,6 +299,8 @@ def train_repairer_command(
     window: int = typer.Option(50, help="Frames per training window."),
     future_frames: int = typer.Option(0, help="Trailing frames always hidden: a block that forecasts them (TCD's short-term block uses 5)."),
     future_decay: Optional[float] = typer.Option(None, help="First guess of those frames: damped velocity with this decay per frame (default: hold the last)."),
+    edge_decay: Optional[float] = typer.Option(None, help="First guess of the gaps at a window's ends: continue the motion, "
+                                               "damped by this factor per frame (1: constant velocity; default: hold the edge observation)."),
     init: Optional[str] = typer.Option(None, help="Start from this Repairer (name or folder); its network settings are kept."),
     balance_actions: bool = typer.Option(False, "--balance-actions", help="Draw windows so that every action of the train split is equally likely."),
     warmup: int = typer.Option(300, help="Warm-up steps of the learning rate."),
@@ -314,7 +316,7 @@ def train_repairer_command(
     config = TrainConfig(data=str(data) if data else None, out=str(out), iterations=iterations, batch_size=batch_size,
                          lr=lr, width=width, depth=depth, seed=seed, device=device, threads=threads, network=network,
                          stride=stride, phases=phase, checkpoint_every=checkpoint_every, window=window,
-                         future_frames=future_frames, future_decay=future_decay, init=init,
+                         future_frames=future_frames, future_decay=future_decay, edge_decay=edge_decay, init=init,
                          balance_actions=balance_actions, warmup=warmup, end_weight=end_weight)
     final = train_repairer(config, resume=resume)
     console.print(f"wrote {final}")

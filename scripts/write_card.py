@@ -60,6 +60,9 @@ def main() -> None:
     last_frame_text = ("\nThe same, in the last frame of each window only: no later observation to go by, and the frame a "
                        "forecaster reads most.\n\n" + markdown_table(last_frame, "method", "corruption") + "\n"
                        if last_frame else "")
+    edge = config.get("edge_decay")
+    guess_text = ("a first guess (linear interpolation inside each gap; a gap at either end of the window continues the "
+                  f"motion of the edge observation, damped by {edge:g} per frame)" if edge else "a linear-interpolation first guess")
     limits = "\n## Known limits\n\n" + "\n".join(f"- {limit}" for limit in args.limit) + "\n" if args.limit else ""
     card = f"""# {args.folder.name}
 
@@ -67,7 +70,7 @@ def main() -> None:
 
 A conditional-diffusion Repairer for the `{config['skeleton']}` skeleton at {config['fps']:g} fps over
 {config['window']}-frame windows (longer sequences go through blended overlapping windows, shorter ones are
-padded as missing). It diffuses the correction to a linear-interpolation first guess, scaled by the span of
+padded as missing). It diffuses the correction to {guess_text}, scaled by the span of
 each gap, with a `{net['kind']}` denoiser ({net['depth']} layers, width {net['width']}); observed joints are kept
 exactly unless `denoise=True` or a confidence below 1 is given. {rigid_text}
 

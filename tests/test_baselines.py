@@ -47,3 +47,28 @@ def test_extrapolate_future_continues_the_last_step_with_decay():
     damped = extrapolate_future(track, 3, decay=0.5)
     np.testing.assert_allclose(damped[0, 5:, 0, 0], [45, 47.5, 48.75])
     assert np.array_equal(damped[:, :5], track[:, :5])
+
+
+def test_first_guess_continues_the_motion_into_the_gaps_at_both_ends():
+    from posefix.baselines import first_guess
+
+    t = np.arange(8, dtype=np.float32)
+    positions = np.stack([10 * t, 0 * t, 0 * t], -1)[:, None].repeat(3, 1)  # 10 mm per frame along x
+    mask = np.ones((8, 3), bool)
+    mask[:2, 0] = False  # leading gap
+    mask[5:, 0] = False  # trailing gap
+    mask[3, 1] = False  # interior gap
+    mask[:, 2] = False
+    mask[4, 2] = True  # seen once: nothing to take a velocity from
+    observed = np.where(mask[..., None], positions, np.nan)
+    held = first_guess(observed, mask)
+    np.testing.assert_allclose(held[:, 0, 0], [20, 20, 20, 30, 40, 40, 40, 40])
+    constant = first_guess(observed, mask, edge_decay=1.0)
+    np.testing.assert_allclose(constant[:, 0, 0], 10 * t)
+    np.testing.assert_allclose(constant[:, 1], held[:, 1])  # interior gaps are still interpolated
+    np.testing.assert_allclose(constant[:, 2, 0], 40)  # one observation: held
+    damped = first_guess(observed, mask, edge_decay=0.5)
+    np.testing.assert_allclose(damped[5:, 0, 0], [45, 47.5, 48.75])
+    np.testing.assert_allclose(damped[:2, 0, 0], [12.5, 15])
+    batch = first_guess(observed[None].repeat(2, 0), mask[None].repeat(2, 0), edge_decay=0.5)
+    np.testing.assert_allclose(batch[1], damped)  # any leading batch shape

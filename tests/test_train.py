@@ -15,11 +15,12 @@ TINY = dict(iterations=4, batch_size=4, width=16, depth=1, heads=2, network="fra
 
 
 def test_training_writes_checkpoints_a_loadable_model_and_resumes(tmp_path, data_root):
-    config = TrainConfig(data=str(data_root), out=str(tmp_path / "run"), end_weight=2.0, **TINY)
+    config = TrainConfig(data=str(data_root), out=str(tmp_path / "run"), end_weight=2.0, edge_decay=0.8, **TINY)
     final = train_repairer(config, progress=False)
     model = Repairer.from_pretrained(final)
     assert model.config.training["iterations"] == 4 and model.config.network.width == 16
     assert model.config.training["end_weight"] == 2.0
+    assert model.config.edge_decay == 0.8  # the first guess it was trained on is the one it repairs with
     assert (tmp_path / "run" / "checkpoint.safetensors").is_file()
     log = (tmp_path / "run" / "train.log").read_text().splitlines()
     assert len(log) == 2 and '"loss"' in log[0]
@@ -60,3 +61,5 @@ def test_end_weight_counts_the_last_frames_more_and_halves_per_frame():
     assert frame_weights(5, 4.0).tolist() == [1.25, 1.5, 2.0, 3.0, 5.0]
     with pytest.raises(ValueError, match="end_weight"):
         TrainConfig(end_weight=-1.0)
+    with pytest.raises(ValueError, match="edge_decay"):
+        TrainConfig(edge_decay=1.5)

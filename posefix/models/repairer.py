@@ -1,7 +1,8 @@
 """The Repairer: conditional diffusion over observed frames that fills missing joints.
 
 The diffused quantity is the correction to a first guess (linear interpolation
-of the observed joints), divided by the correction's typical size for the span
+of the observed joints, optionally continuing the motion into the gaps at the
+window's ends), divided by the correction's typical size for the span
 of each gap (so a one-frame gap and a ten-frame gap both have unit-sized
 targets). The network sees the noisy correction, the guess, the mask and the
 confidence, and predicts v; an untrained network returns the guess unchanged.
@@ -15,7 +16,7 @@ import numpy as np
 import torch
 from pydantic import BaseModel, Field, model_validator
 
-from posefix.baselines import extrapolate_future, interpolation_span, interpolate_missing
+from posefix.baselines import first_guess, interpolation_span
 from posefix.diffusion import NetworkConfig, build_network, make_sampler
 from posefix.errors import PosefixInputError
 from posefix.io.resample import resample
@@ -45,6 +46,8 @@ class RepairerConfig(DiffusionModelConfig):
     future_frames: int = Field(0, description="trailing frames of each window that training always hid (a forecasting block)")
     future_decay: float | None = Field(None, description="first guess of those frames: damped velocity with this decay "
                                        "per frame (posefix.baselines.extrapolate_future); None holds the last frame")
+    edge_decay: float | None = Field(None, gt=0, le=1, description="first guess of the gaps at a window's ends: damped velocity with "
+                                     "this decay per frame (posefix.baselines.extrapolate_edges); None holds the edge observation")
     network: NetworkConfig = NetworkConfig()
     normalisation: Normalisation
     rigid: RigidLengths | None = Field(None, description="joint pairs at a fixed distance in the training data; repaired "
@@ -90,11 +93,10 @@ class Repairer(ConditionalDenoiser, RepairStage):
         return save_pretrained(self, path, card=card)
 
     def first_guess(self, values: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """Linear interpolation of the observed joints; a forecasting block continues the motion into its future frames."""
-        guess = interpolate_missing(values, mask).astype(np.float32)
-        if self.config.future_frames and self.config.future_decay is not None:
-            guess = extrapolate_future(guess, self.config.future_frames, self.config.future_decay)
-        return guess
+        """Linear interpolation of the observed joints; the gaps at the window's ends and a forecasting
+        block continue the motion where the config says so (posefix.baselines.first_guess)."""
+        c = self.config
+        return first_guess(values, mask, edge_decay=c.edge_decay, future_frames=c.future_frames, future_decay=c.future_decay)
 
     # --- the scale of the diffused correction ---
     def residual_scale(self, mask: np.ndarray, confidence: np.ndarray) -> torch.Tensor:

@@ -36,6 +36,8 @@ class TrainConfig(LoopConfig):
     max_rotation_deg: float = 0.0
     future_frames: int = Field(0, description="frames at the end of each window that are always missing (TCD's short-term block)")
     future_decay: float | None = Field(None, description="first guess of the future frames: damped velocity with this decay")
+    edge_decay: float | None = Field(None, gt=0, le=1, description="first guess of the gaps at a window's ends: damped "
+                                     "velocity with this decay (None: hold the edge observation)")
     init: str | None = Field(None, description="start from this Repairer's weights (name or folder) instead of at random")
     balance_actions: bool = Field(False, description="draw windows so that every action of the train split is equally likely")
     end_weight: NonNegativeFloat = Field(0.0, description="extra loss weight on the last frames (halving per frame back from the "
@@ -43,12 +45,13 @@ class TrainConfig(LoopConfig):
 
 
 def estimate_normalisation(windows: np.ndarray, rng: np.random.Generator, skeleton: str, count: int = 3000,
-                           future_frames: int = 0, future_decay: float | None = None) -> Normalisation:
+                           future_frames: int = 0, future_decay: float | None = None,
+                           edge_decay: float | None = None) -> Normalisation:
     """Mean pose, position scale, and the RMS correction to the guess by distance to the nearest observation."""
     mean_pose = windows.mean(axis=(0, 1))
     position_scale = float(np.sqrt(((windows - mean_pose) ** 2).mean()))
     pick = windows[rng.choice(len(windows), size=min(count, len(windows)), replace=True)]
-    batch = repair_batch(pick, rng, skeleton, future_frames=future_frames, future_decay=future_decay)
+    batch = repair_batch(pick, rng, skeleton, future_frames=future_frames, future_decay=future_decay, edge_decay=edge_decay)
     squared = ((batch.clean - batch.guess) ** 2).mean(axis=-1)  # per coordinate, (B, T, J)
     span = interpolation_span(batch.mask)
     noisy = batch.confidence < 1
@@ -106,7 +109,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
     windows, actions = training_windows(root, length=config.window, stride=config.stride, phases=config.phases, with_actions=True)
     weights = balanced_weights(actions) if config.balance_actions else None
     norm = estimate_normalisation(windows, np.random.default_rng(config.seed), "cmu25", future_frames=config.future_frames,
-                                  future_decay=config.future_decay)
+                                  future_decay=config.future_decay, edge_decay=config.edge_decay)
     net_config = NetworkConfig(kind=config.network, frames=config.window, joints=windows.shape[2], width=config.width,
                                depth=config.depth, heads=config.heads)
     initial, sampler = None, {}
@@ -120,6 +123,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
             initial = resize_frames(initial, config.window)
         sampler = dict(default_steps=source.config.default_steps, default_samples=source.config.default_samples)
     model = Repairer(RepairerConfig(window=config.window, future_frames=config.future_frames, future_decay=config.future_decay,
+                                    edge_decay=config.edge_decay,
                                     network=net_config, normalisation=norm, rigid=find_rigid_lengths(windows[::7]), **sampler))
     if initial is not None:
         model.network.load_state_dict(initial)
@@ -131,7 +135,8 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
         index = rng.integers(0, len(windows), config.batch_size) if weights is None else rng.choice(len(windows), config.batch_size, p=weights)
         pick = windows[index]
         batch = repair_batch(augment(pick, rng, "cmu25", config.mirror, config.max_rotation_deg), rng, "cmu25",
-                             future_frames=config.future_frames, future_decay=config.future_decay)
+                             future_frames=config.future_frames, future_decay=config.future_decay,
+                             edge_decay=config.edge_decay)
         return loss_on_batch(model, net, batch, schedule, generator, device, end_weight=config.end_weight)
 
     out.mkdir(parents=True, exist_ok=True)

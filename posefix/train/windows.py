@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from posefix import skeletons
-from posefix.baselines import extrapolate_future, interpolate_missing
+from posefix.baselines import first_guess
 from posefix.corrupt import corrupt
 from posefix.errors import PosefixInputError
 from posefix.io.dataset import load_split, windows
@@ -73,15 +73,16 @@ class RepairBatch:
     clean: np.ndarray  # (B, T, J, 3)
     observed: np.ndarray  # (B, T, J, 3), NaN where missing
     mask: np.ndarray  # (B, T, J)
-    guess: np.ndarray  # (B, T, J, 3) linear interpolation of the observed
+    guess: np.ndarray  # (B, T, J, 3) the first guess (posefix.baselines.first_guess)
     confidence: np.ndarray  # (B, T, J): 1 on clean observed joints, NOISY_CONFIDENCE on noisy ones, 0 on missing
 
 
 def repair_batch(clean: np.ndarray, rng: np.random.Generator, skeleton: str, future_frames: int = 0,
-                 future_decay: float | None = None) -> RepairBatch:
+                 future_decay: float | None = None, edge_decay: float | None = None) -> RepairBatch:
     """Corrupt each window with a pattern drawn from TRAIN_PATTERNS; the last ``future_frames``
     frames are always missing (a block that forecasts them, as TCD's short-term block does), their
-    first guess a damped-velocity continuation when ``future_decay`` is given."""
+    first guess a damped-velocity continuation when ``future_decay`` is given (``edge_decay``: the same
+    for the gaps at the window's ends; posefix.baselines.first_guess)."""
     corrupted = [draw_corruption(window, rng, skeleton) for window in clean]
     observed = np.stack([c.positions for c in corrupted])
     mask = np.stack([c.mask for c in corrupted])
@@ -93,9 +94,7 @@ def repair_batch(clean: np.ndarray, rng: np.random.Generator, skeleton: str, fut
     if empty.any():
         mask[empty, 0] = True
         observed[empty, 0] = clean[empty, 0]
-    guess = interpolate_missing(observed, mask).astype(np.float32)
-    if future_frames and future_decay is not None:
-        guess = extrapolate_future(guess, future_frames, future_decay)
+    guess = first_guess(observed, mask, edge_decay=edge_decay, future_frames=future_frames, future_decay=future_decay)
     noisy = np.array([c.noisy for c in corrupted])
     confidence = mask * np.where(noisy, NOISY_CONFIDENCE, 1.0)[:, None, None]
     return RepairBatch(clean=clean, observed=observed, mask=mask, guess=guess, confidence=confidence.astype(np.float32))
