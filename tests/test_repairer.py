@@ -81,3 +81,22 @@ def test_bad_input(untrained, walking):
 def test_skeleton_mismatch_names_both(untrained, walking):
     with pytest.raises(PosefixInputError, match="'h36m22' but this Repairer was trained on 'cmu25'"):
         untrained.repair(walking.positions, skeleton="h36m22")
+
+
+def test_edge_gaps_continue_the_motion_unless_the_observation_is_noisy(untrained, walking):
+    # With a zero network the repair is the first guess (up to the sampler's leftover noise): a trailing
+    # gap continues a straight-line motion; a noisy observation (denoise, or bones that stretch) holds
+    # its last value, 25 mm behind by the last frame.
+    edge = Repairer(untrained.config.model_copy(update={"edge_decay": 1.0}), untrained.network)
+    t = np.arange(50, dtype=np.float32)
+    track = walking.positions[:1].repeat(50, 0) + np.stack([5 * t, 0 * t, 0 * t], -1)[:, None]  # the whole body walks
+    mask = np.ones((50, 25), bool)
+    mask[45:, 7] = False
+    values = np.where(mask[..., None], track, np.nan)
+    repaired = edge.repair(values, mask, steps=1, samples=1, keep_lengths=False).positions
+    np.testing.assert_allclose(repaired[45:, 7], track[45:, 7], atol=4.0)
+    held = edge.repair(values, mask, steps=1, samples=1, keep_lengths=False, denoise=True).positions
+    np.testing.assert_allclose(held[45:, 7], np.repeat(track[44:45, 7], 5, 0), atol=4.0)
+    guesses = edge.first_guess(values[None].repeat(2, 0), mask[None].repeat(2, 0), noisy=np.array([False, True]))
+    np.testing.assert_allclose(guesses[0, 49, 7], track[49, 7], atol=1e-3)
+    np.testing.assert_allclose(guesses[1, 49, 7], track[44, 7], atol=1e-3)

@@ -92,11 +92,16 @@ class Repairer(ConditionalDenoiser, RepairStage):
 
         return save_pretrained(self, path, card=card)
 
-    def first_guess(self, values: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """Linear interpolation of the observed joints; the gaps at the window's ends and a forecasting
-        block continue the motion where the config says so (posefix.baselines.first_guess)."""
+    def first_guess(self, values: np.ndarray, mask: np.ndarray, noisy: np.ndarray | None = None) -> np.ndarray:
+        """Linear interpolation of the observed joints of (N, W, J, 3); the gaps at the window's ends and a
+        forecasting block continue the motion where the config says so (posefix.baselines.first_guess).
+        Windows marked ``noisy`` (N,) hold their edges: a velocity read off noisy observations is mostly noise."""
         c = self.config
-        return first_guess(values, mask, edge_decay=c.edge_decay, future_frames=c.future_frames, future_decay=c.future_decay)
+        guess = first_guess(values, mask, edge_decay=c.edge_decay, future_frames=c.future_frames, future_decay=c.future_decay)
+        if c.edge_decay is not None and noisy is not None and noisy.any():
+            held = first_guess(values[noisy], mask[noisy], future_frames=c.future_frames, future_decay=c.future_decay)
+            guess[noisy] = held
+        return guess
 
     # --- the scale of the diffused correction ---
     def residual_scale(self, mask: np.ndarray, confidence: np.ndarray) -> torch.Tensor:
@@ -113,9 +118,9 @@ class Repairer(ConditionalDenoiser, RepairStage):
         return torch.from_numpy(scale.astype(np.float32))[..., None]
 
     @torch.inference_mode()
-    def _sample_windows(self, values, mask, confidence, steps, samples, generator) -> np.ndarray:
-        """values (N, W, J, 3) with NaN, mask (N, W, J) -> samples (S, N, W, J, 3) mm."""
-        guess_np = self.first_guess(values, mask)
+    def _sample_windows(self, values, mask, confidence, noisy, steps, samples, generator) -> np.ndarray:
+        """values (N, W, J, 3) with NaN, mask (N, W, J), noisy (N,) -> samples (S, N, W, J, 3) mm."""
+        guess_np = self.first_guess(values, mask, noisy)
         guess = torch.from_numpy(guess_np).repeat(samples, 1, 1, 1)
         scale = self.residual_scale(mask, confidence).repeat(samples, 1, 1, 1)
         mask_t = torch.from_numpy(mask.astype(np.float32)).repeat(samples, 1, 1)
@@ -177,15 +182,23 @@ class Repairer(ConditionalDenoiser, RepairStage):
         generator = torch.Generator().manual_seed(seed) if seed is not None else None
         # What the network is told about the observed joints: exact (1) or noisy (below 1).
         trust = conf if conf is not None else np.full(observed.shape, NOISY_CONFIDENCE if denoise else 1.0, np.float32)
+        exact = observed & (trust >= 1)
+        noisy = ((trust < 1) & observed).any(axis=(1, 2))
+        if self.config.rigid is not None:
+            lengths, stretch, spheres = measured_lengths(self.config.rigid, values, exact, RIGID_TOLERANCE_MM)
+            # Joints said to be exact whose bones still stretch are noisy: neither measured nor anchors.
+            stretched = stretch > RIGID_TOLERANCE_MM
+            noisy = noisy | stretched
         if fps == self.config.fps and values.shape[1] == self.config.window:
             # Whole windows at the model's rate: sample them together, in chunks.
             draws = np.concatenate([
-                self._sample_windows(values[i:i + 128], observed[i:i + 128], trust[i:i + 128], steps, samples, generator)
+                self._sample_windows(values[i:i + 128], observed[i:i + 128], trust[i:i + 128], noisy[i:i + 128],
+                                     steps, samples, generator)
                 for i in range(0, len(values), 128)
             ], axis=1)
         else:
             draws = np.stack([
-                self._repair_one(values[b], observed[b], trust[b], fps, steps, samples, generator)
+                self._repair_one(values[b], observed[b], trust[b], noisy[b], fps, steps, samples, generator)
                 for b in range(len(values))
             ], axis=1)  # (S, B, T, J, 3)
         repaired = draws.mean(axis=0)
@@ -197,14 +210,10 @@ class Repairer(ConditionalDenoiser, RepairStage):
         repaired = keep * clean_values + (1 - keep) * repaired
         draws = keep * clean_values + (1 - keep) * draws
         if keep_lengths and self.config.rigid is not None:
-            exact = observed & (trust >= 1)
-            lengths, spread, spheres = measured_lengths(self.config.rigid, values, exact, RIGID_TOLERANCE_MM)
-            # Joints said to be exact whose bones still stretch are noisy: neither measured nor anchors.
-            noisy = spread > RIGID_TOLERANCE_MM
-            lengths = np.where(noisy[:, None], self.config.rigid.reference_lengths, lengths)
-            exact = exact & ~noisy[:, None, None]
+            lengths = np.where(stretched[:, None], self.config.rigid.reference_lengths, lengths)
+            exact = exact & ~stretched[:, None, None]
             projected = enforce_rigid_lengths(repaired, 1 - keep[..., 0], self.config.rigid, lengths=lengths, anchors=exact,
-                                              spheres=spheres | noisy[:, None])
+                                              spheres=spheres | stretched[:, None])
             draws = draws + (projected - repaired)[None]  # every sample moves with the mean: the spread is unchanged
             repaired = projected
         spread = np.sqrt(draws.var(axis=0).sum(axis=-1)) if samples > 1 else np.zeros(observed.shape, np.float32)
@@ -217,7 +226,7 @@ class Repairer(ConditionalDenoiser, RepairStage):
     def repair_batch(self, positions, mask, confidence=None) -> RepairResult:
         return self.repair(positions, mask, confidence=confidence)
 
-    def _repair_one(self, values, observed, conf, fps, steps, samples, generator) -> np.ndarray:
+    def _repair_one(self, values, observed, conf, noisy, fps, steps, samples, generator) -> np.ndarray:
         """One sequence (T, J, 3) at ``fps`` -> samples (S, T, J, 3) at ``fps``."""
         frames = len(values)
         if fps != self.config.fps:
@@ -225,14 +234,14 @@ class Repairer(ConditionalDenoiser, RepairStage):
             conf_m = resample(conf[..., None], fps, self.config.fps)[0][..., 0]
             if len(values_m) < 2 or not observed_m.any():
                 raise PosefixInputError(f"the sequence is too short at {fps} fps to resample to the model's {self.config.fps} fps")
-            draws = self._repair_model_rate(values_m, observed_m, conf_m, steps, samples, generator)
+            draws = self._repair_model_rate(values_m, observed_m, conf_m, noisy, steps, samples, generator)
             flat = draws.transpose(1, 0, 2, 3).reshape(len(values_m), -1)
             back, _ = resample(flat, self.config.fps, fps)
             back = _pad_to(back, frames)
             return back.reshape(frames, samples, -1, 3).transpose(1, 0, 2, 3)
-        return self._repair_model_rate(values, observed, conf, steps, samples, generator)
+        return self._repair_model_rate(values, observed, conf, noisy, steps, samples, generator)
 
-    def _repair_model_rate(self, values, observed, conf, steps, samples, generator) -> np.ndarray:
+    def _repair_model_rate(self, values, observed, conf, noisy, steps, samples, generator) -> np.ndarray:
         window = self.config.window
         frames = len(values)
         if frames <= window:
@@ -241,7 +250,7 @@ class Repairer(ConditionalDenoiser, RepairStage):
             v = np.concatenate([np.full((pad,) + values.shape[1:], np.nan, np.float32), values])
             m = np.concatenate([np.zeros((pad, values.shape[1]), bool), observed])
             c = np.concatenate([np.zeros((pad, values.shape[1]), np.float32), conf])
-            return self._sample_windows(v[None], m[None], c[None], steps, samples, generator)[:, 0, pad:]
+            return self._sample_windows(v[None], m[None], c[None], np.array([noisy]), steps, samples, generator)[:, 0, pad:]
         # Long sequences: windows overlapping by half, blended with triangular weights.
         hop = window // 2
         starts = list(range(0, frames - window + 1, hop))
@@ -250,7 +259,7 @@ class Repairer(ConditionalDenoiser, RepairStage):
         v = np.stack([values[s:s + window] for s in starts])
         m = np.stack([observed[s:s + window] for s in starts])
         c = np.stack([conf[s:s + window] for s in starts])
-        draws = self._sample_windows(v, m, c, steps, samples, generator)
+        draws = self._sample_windows(v, m, c, np.full(len(starts), noisy), steps, samples, generator)
         ramp = np.minimum(np.arange(1, window + 1), np.arange(window, 0, -1)).astype(np.float32)
         total = np.zeros((samples, frames) + values.shape[1:], np.float32)
         weight = np.zeros(frames, np.float32)
