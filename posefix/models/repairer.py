@@ -156,7 +156,9 @@ class Repairer(ConditionalDenoiser, RepairStage):
         a ``confidence`` in [0, 1] per joint blends observation and model.
         ``keep_lengths`` moves the repaired joints onto the skeleton's rigid
         lengths (bones measured where both ends were seen exactly, else the
-        training lengths). ``skeleton``, when given, must be the model's.
+        training lengths). ``skeleton``, when given, must be the model's. A sequence seen to be noisy
+        (a confidence below 1, or bones of exact-labelled joints that stretch) holds the gaps at its
+        ends instead of continuing their motion.
         """
         if skeleton is not None and skeleton != self.skeleton:
             raise PosefixInputError(
