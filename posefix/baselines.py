@@ -90,13 +90,15 @@ def extrapolate_edges(guess: np.ndarray, mask: np.ndarray, decay: float) -> np.n
 
 
 def first_guess(observed: np.ndarray, mask: np.ndarray, *, edge_decay: float | None = None, future_frames: int = 0,
-                future_decay: float | None = None) -> np.ndarray:
+                future_decay: float | None = None, hold_edges: np.ndarray | None = None) -> np.ndarray:
     """The Repairer's first guess: linear interpolation of the observed joints; with ``edge_decay``, the
-    gaps at the window's ends continue the motion (``extrapolate_edges``); with ``future_decay``, the last
-    ``future_frames`` frames (a forecasting block) continue the frame before them."""
+    gaps at the window's ends continue the motion (``extrapolate_edges``) except in the windows marked by
+    ``hold_edges`` (one flag per leading index); with ``future_decay``, the last ``future_frames`` frames
+    (a forecasting block) continue the frame before them."""
     guess = interpolate_missing(observed, mask).astype(np.float32)
     if edge_decay is not None:
-        guess = extrapolate_edges(guess, mask, edge_decay)
+        moving = slice(None) if hold_edges is None else ~np.asarray(hold_edges, dtype=bool)
+        guess[moving] = extrapolate_edges(guess[moving], np.asarray(mask, dtype=bool)[moving], edge_decay)
     if future_frames and future_decay is not None:
         guess = extrapolate_future(guess, future_frames, future_decay)
     return guess

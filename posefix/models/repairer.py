@@ -97,11 +97,8 @@ class Repairer(ConditionalDenoiser, RepairStage):
         forecasting block continue the motion where the config says so (posefix.baselines.first_guess).
         Windows marked ``noisy`` (N,) hold their edges: a velocity read off noisy observations is mostly noise."""
         c = self.config
-        guess = first_guess(values, mask, edge_decay=c.edge_decay, future_frames=c.future_frames, future_decay=c.future_decay)
-        if c.edge_decay is not None and noisy is not None and noisy.any():
-            held = first_guess(values[noisy], mask[noisy], future_frames=c.future_frames, future_decay=c.future_decay)
-            guess[noisy] = held
-        return guess
+        return first_guess(values, mask, edge_decay=c.edge_decay, future_frames=c.future_frames, future_decay=c.future_decay,
+                           hold_edges=noisy)
 
     # --- the scale of the diffused correction ---
     def residual_scale(self, mask: np.ndarray, confidence: np.ndarray) -> torch.Tensor:
