@@ -63,22 +63,3 @@ def test_end_weight_counts_the_last_frames_more_and_halves_per_frame():
         TrainConfig(end_weight=-1.0)
     with pytest.raises(ValueError, match="edge_decay"):
         TrainConfig(edge_decay=1.5)
-
-
-def test_training_windows_continue_their_edges_unless_their_observations_are_noisy():
-    from posefix.baselines import interpolate_missing
-    from posefix.train.windows import repair_batch
-
-    # Every joint moves in a straight line, so a continued edge gap lands on the truth, a held one does not.
-    frames, joints = 20, 25
-    motion = np.arange(frames, dtype=np.float32)[:, None, None] * np.array([10.0, 0.0, 5.0], np.float32)
-    clean = np.broadcast_to(motion + np.arange(joints * 3, dtype=np.float32).reshape(joints, 3) * 20, (64, frames, joints, 3))
-    batch = repair_batch(np.ascontiguousarray(clean), np.random.default_rng(0), "cmu25", edge_decay=1.0)
-    noisy = ((batch.confidence < 1) & batch.mask).any(axis=(1, 2))
-    end_gap = ~batch.mask[:, -1] & batch.mask[:, -3:-1].all(axis=1)  # missing last, seen in the two frames before
-    assert noisy.any() and (~noisy[:, None] & end_gap).any()
-    held = interpolate_missing(batch.observed, batch.mask)
-    assert np.allclose(batch.guess[noisy], held[noisy])
-    clean_windows = ~noisy[:, None] & end_gap
-    assert np.allclose(batch.guess[:, -1][clean_windows], batch.clean[:, -1][clean_windows], atol=1e-3)
-    assert not np.allclose(held[:, -1][clean_windows], batch.clean[:, -1][clean_windows], atol=1.0)

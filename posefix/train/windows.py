@@ -82,8 +82,7 @@ def repair_batch(clean: np.ndarray, rng: np.random.Generator, skeleton: str, fut
     """Corrupt each window with a pattern drawn from TRAIN_PATTERNS; the last ``future_frames``
     frames are always missing (a block that forecasts them, as TCD's short-term block does), their
     first guess a damped-velocity continuation when ``future_decay`` is given (``edge_decay``: the same
-    for the gaps at the window's ends, held in the windows whose observations carry noise;
-    posefix.baselines.first_guess)."""
+    for the gaps at the window's ends; posefix.baselines.first_guess)."""
     corrupted = [draw_corruption(window, rng, skeleton) for window in clean]
     observed = np.stack([c.positions for c in corrupted])
     mask = np.stack([c.mask for c in corrupted])
@@ -95,9 +94,7 @@ def repair_batch(clean: np.ndarray, rng: np.random.Generator, skeleton: str, fut
     if empty.any():
         mask[empty, 0] = True
         observed[empty, 0] = clean[empty, 0]
+    guess = first_guess(observed, mask, edge_decay=edge_decay, future_frames=future_frames, future_decay=future_decay)
     noisy = np.array([c.noisy for c in corrupted])
-    # Noisy windows hold their edges, as Repairer.repair does with the windows it sees to be noisy.
-    guess = first_guess(observed, mask, edge_decay=edge_decay, future_frames=future_frames, future_decay=future_decay,
-                        hold_edges=noisy)
     confidence = mask * np.where(noisy, NOISY_CONFIDENCE, 1.0)[:, None, None]
     return RepairBatch(clean=clean, observed=observed, mask=mask, guess=guess, confidence=confidence.astype(np.float32))
