@@ -25,6 +25,7 @@ parser.add_argument("--model-code", help="folder with the HRI code (model/AttMod
 parser.add_argument("--checkpoint", help="ckpt_best.pth.tar of that model")
 parser.add_argument("--trust-checkpoint", action="store_true", help="allow unpickling the checkpoint (it can run code)")
 args = parser.parse_args()
+torch.manual_seed(0)  # the Repairer draws samples: a fixed seed prints the same numbers on every run
 
 if args.model_code:
     sys.path.insert(0, args.model_code)

@@ -6,6 +6,7 @@
 import argparse
 
 import numpy as np
+import torch
 
 import posefix
 from posefix import LinearInterpolation, Pipeline, Repairer
@@ -17,6 +18,7 @@ from posefix.metrics import r_ade
 parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
 parser.add_argument("--input", default=str(sample_path()), help="a complete .npz sequence (default: the bundled sample)")
 args = parser.parse_args()
+torch.manual_seed(0)  # the Repairer draws samples: a fixed seed prints the same numbers on every run
 
 sequence = posefix.load(args.input)
 observed = sequence.positions[:50]

@@ -18,6 +18,7 @@ def my_forecaster(observed: torch.Tensor, horizon: int) -> torch.Tensor:
 
 
 predictor = CallablePredictor(my_forecaster, skeleton="cmu25", fps=25, observed_frames=10)
+torch.manual_seed(0)  # the Repairer draws samples: a fixed seed prints the same numbers on every run
 clean, occluded, mask, future = occluded_sample("leg-arm")
 
 raw = Pipeline(pre=ZeroFill(), predictor=predictor)(occluded, horizon=25)
