@@ -306,6 +306,8 @@ def train_repairer_command(
     warmup: int = typer.Option(300, help="Warm-up steps of the learning rate."),
     end_weight: float = typer.Option(0.0, help="Extra loss weight on the last frame, halving per frame before it "
                                      "(the frames a forecaster reads most; 0 weighs every frame alike)."),
+    rigid_guess: bool = typer.Option(False, "--rigid-guess", help="Move the first guess of the missing joints onto the "
+                                     "skeleton's rigid lengths (a long gap at a window's end then starts near the body)."),
 ):
     """Train a Repairer on the train split only (P1 windows, every corruption pattern, mirroring).
 
@@ -317,7 +319,7 @@ def train_repairer_command(
                          lr=lr, width=width, depth=depth, seed=seed, device=device, threads=threads, network=network,
                          stride=stride, phases=phase, checkpoint_every=checkpoint_every, window=window,
                          future_frames=future_frames, future_decay=future_decay, edge_decay=edge_decay, init=init,
-                         balance_actions=balance_actions, warmup=warmup, end_weight=end_weight)
+                         balance_actions=balance_actions, warmup=warmup, end_weight=end_weight, rigid_guess=rigid_guess)
     final = train_repairer(config, resume=resume)
     console.print(f"wrote {final}")
 

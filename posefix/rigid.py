@@ -161,3 +161,19 @@ def enforce_rigid_lengths(positions: np.ndarray, movable: np.ndarray, rigid: Rig
             x[..., a, :] += share_a * stretch
             x[..., b, :] -= share_b * stretch
     return x.astype(positions.dtype)
+
+
+def guess_on_rigid_lengths(guess: np.ndarray, values: np.ndarray, seen: np.ndarray, rigid: RigidLengths,
+                           tolerance_mm: float = 5.0, leave: np.ndarray | None = None) -> np.ndarray:
+    """A first guess (B, T, J, 3) with its missing joints moved onto the lengths the input shows.
+
+    A continuation of fast motion over a long gap at a window's end can leave a knee half a metre
+    off its hip; on the lengths, the guess starts far closer. ``values`` (B, T, J, 3) and ``seen``
+    (B, T, J) are the observation; windows marked in ``leave`` (B,), and those whose seen lengths
+    stretch (noisy), keep the guess as it is: their observations are no anchors.
+    """
+    seen = np.asarray(seen, bool)
+    lengths, stretch, spheres = measured_lengths(rigid, values, seen, tolerance_mm)
+    keep = stretch > tolerance_mm if leave is None else np.asarray(leave, bool) | (stretch > tolerance_mm)
+    projected = enforce_rigid_lengths(guess, (~seen).astype(np.float32), rigid, lengths=lengths, anchors=seen, spheres=spheres)
+    return np.where(keep[:, None, None, None], guess, projected).astype(guess.dtype, copy=False)

@@ -63,6 +63,9 @@ def main() -> None:
     edge = config.get("edge_decay")
     guess_text = ("a first guess (linear interpolation inside each gap; a gap at either end of the window continues the "
                   f"motion of the edge observation, damped by {edge:g} per frame)" if edge else "a linear-interpolation first guess")
+    if config.get("rigid_guess") and rigid:
+        guess_text += (" whose missing joints are first moved onto the rigid lengths below (so that a long gap at a "
+                       "window's end starts near the body, not where a fast motion would carry it)")
     limits = "\n## Known limits\n\n" + "\n".join(f"- {limit}" for limit in args.limit) + "\n" if args.limit else ""
     card = f"""# {args.folder.name}
 

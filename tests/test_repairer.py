@@ -100,3 +100,19 @@ def test_edge_gaps_continue_the_motion_unless_the_observation_is_noisy(untrained
     guesses = edge.first_guess(values[None].repeat(2, 0), mask[None].repeat(2, 0), noisy=np.array([False, True]))
     np.testing.assert_allclose(guesses[0, 49, 7], track[49, 7], atol=1e-3)
     np.testing.assert_allclose(guesses[1, 49, 7], track[44, 7], atol=1e-3)
+
+
+def test_rigid_guess_puts_the_guess_of_a_long_trailing_gap_back_on_the_bone(untrained, walking):
+    from posefix.rigid import RigidLengths
+
+    values = walking.positions[:50].copy()
+    bone = float(np.linalg.norm(values[0, 7] - values[0, 6]))  # toe tip to toe, rigid in the data
+    mask = np.ones((50, 25), bool)
+    mask[38:, 7] = False
+    values[~mask] = np.nan
+    rigid = RigidLengths(pairs=[(6, 7)], lengths_mm=[bone])
+    plain = Repairer(untrained.config.model_copy(update={"edge_decay": 1.0, "rigid": rigid}), untrained.network)
+    onto = Repairer(plain.config.model_copy(update={"rigid_guess": True}), untrained.network)
+    lengths = [np.linalg.norm(m.first_guess(values[None], mask[None])[0, 38:, 7] - values[38:, 6], axis=-1) for m in (plain, onto)]
+    assert np.abs(lengths[0] - bone).max() > 1.0  # a straight-line continuation leaves the bone
+    np.testing.assert_allclose(lengths[1], bone, atol=0.05)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from posefix.rigid import RigidLengths, enforce_rigid_lengths, find_rigid_lengths, measured_lengths
+from posefix.rigid import RigidLengths, enforce_rigid_lengths, find_rigid_lengths, guess_on_rigid_lengths, measured_lengths
 
 
 def arm_windows(rng, frames=40):
@@ -72,3 +72,17 @@ def test_measured_lengths_keep_the_subjects_own_proportions_and_flag_noise(rng):
     assert spread[0] > 10
     never_seen, spread, spheres = measured_lengths(rigid, taller, np.zeros_like(exact))
     assert never_seen[0] == pytest.approx(rigid.lengths_mm) and np.isnan(spread[0]) and spheres.all()
+
+
+def test_a_guess_of_a_missing_joint_goes_onto_the_bone_the_input_shows_unless_the_window_is_left():
+    rigid = RigidLengths(pairs=[(0, 1)], lengths_mm=[100.0])
+    # Two frames: the 120 mm bone of this subject is seen in frame 0; joint 1 is missing in frame 1
+    # and its guess (a continuation of fast motion) ran off to 300 mm.
+    values = np.array([[[[0, 0, 0], [120, 0, 0]], [[0, 0, 0], [np.nan] * 3]]], np.float32)
+    seen = np.array([[[True, True], [True, False]]])
+    guess = np.nan_to_num(values).copy()
+    guess[0, 1, 1] = (0, 300, 0)
+    out = guess_on_rigid_lengths(guess, values, seen, rigid)
+    assert out[0, 1, 1] == pytest.approx([0, 120, 0], abs=1e-3)  # the subject's own length, not the training one
+    np.testing.assert_array_equal(out[0, 0], guess[0, 0])  # seen joints do not move
+    np.testing.assert_array_equal(guess_on_rigid_lengths(guess, values, seen, rigid, leave=np.array([True])), guess)

@@ -15,12 +15,13 @@ TINY = dict(iterations=4, batch_size=4, width=16, depth=1, heads=2, network="fra
 
 
 def test_training_writes_checkpoints_a_loadable_model_and_resumes(tmp_path, data_root):
-    config = TrainConfig(data=str(data_root), out=str(tmp_path / "run"), end_weight=2.0, edge_decay=0.8, **TINY)
+    config = TrainConfig(data=str(data_root), out=str(tmp_path / "run"), end_weight=2.0, edge_decay=0.8, rigid_guess=True, **TINY)
     final = train_repairer(config, progress=False)
     model = Repairer.from_pretrained(final)
     assert model.config.training["iterations"] == 4 and model.config.network.width == 16
     assert model.config.training["end_weight"] == 2.0
     assert model.config.edge_decay == 0.8  # the first guess it was trained on is the one it repairs with
+    assert model.config.rigid_guess and model.config.rigid is not None
     assert (tmp_path / "run" / "checkpoint.safetensors").is_file()
     log = (tmp_path / "run" / "train.log").read_text().splitlines()
     assert len(log) == 2 and '"loss"' in log[0]
@@ -63,3 +64,23 @@ def test_end_weight_counts_the_last_frames_more_and_halves_per_frame():
         TrainConfig(end_weight=-1.0)
     with pytest.raises(ValueError, match="edge_decay"):
         TrainConfig(edge_decay=1.5)
+
+
+def test_rigid_training_guesses_sit_on_the_lengths_except_in_noisy_windows(data_root):
+    from posefix.rigid import find_rigid_lengths
+    from posefix.train.windows import repair_batch, training_windows
+
+    windows = training_windows(data_root, stride=50, phases=[0.0])[:64]
+    rigid = find_rigid_lengths(windows)
+    plain = repair_batch(windows, np.random.default_rng(3), "cmu25", edge_decay=0.8)
+    onto = repair_batch(windows, np.random.default_rng(3), "cmu25", edge_decay=0.8, rigid=rigid)
+    noisy = ((plain.confidence < 1) & plain.mask).any(axis=(1, 2))
+    assert noisy.any() and (~noisy).any()
+    np.testing.assert_array_equal(onto.guess[noisy], plain.guess[noisy])
+    a, b = rigid.pair_index.T
+
+    def bone_error(guess):  # mm off the training lengths, over pairs with a missing end in clean windows
+        off = np.abs(np.linalg.norm(guess[..., b, :] - guess[..., a, :], axis=-1) - rigid.reference_lengths)
+        return off[~noisy][~(plain.mask[..., a] & plain.mask[..., b])[~noisy]].mean()
+
+    assert bone_error(onto.guess) < 0.25 * bone_error(plain.guess)

@@ -21,7 +21,7 @@ from posefix.diffusion import NetworkConfig, build_network, make_sampler
 from posefix.errors import PosefixInputError
 from posefix.io.resample import resample
 from posefix.models.conditional import FORMAT_VERSION, ConditionalDenoiser, DiffusionModelConfig
-from posefix.rigid import RigidLengths, enforce_rigid_lengths, measured_lengths
+from posefix.rigid import RigidLengths, enforce_rigid_lengths, guess_on_rigid_lengths, measured_lengths
 from posefix.stages import RepairResult, RepairStage
 from posefix.validate import check_confidence, check_fps, check_mask, check_positions
 
@@ -52,6 +52,8 @@ class RepairerConfig(DiffusionModelConfig):
     normalisation: Normalisation
     rigid: RigidLengths | None = Field(None, description="joint pairs at a fixed distance in the training data; repaired "
                                        "joints are moved onto those lengths (None: not enforced)")
+    rigid_guess: bool = Field(False, description="the first guess of the missing joints is moved onto the rigid lengths too "
+                              "(posefix.rigid.guess_on_rigid_lengths), as in training")
 
     @model_validator(mode="after")
     def _rigid_fits_the_network(self) -> RepairerConfig:
@@ -97,8 +99,11 @@ class Repairer(ConditionalDenoiser, RepairStage):
         forecasting block continue the motion where the config says so (posefix.baselines.first_guess).
         Windows marked ``noisy`` (N,) hold their edges: a velocity read off noisy observations is mostly noise."""
         c = self.config
-        return first_guess(values, mask, edge_decay=c.edge_decay, future_frames=c.future_frames, future_decay=c.future_decay,
-                           hold_edges=noisy)
+        guess = first_guess(values, mask, edge_decay=c.edge_decay, future_frames=c.future_frames, future_decay=c.future_decay,
+                            hold_edges=noisy)
+        if c.rigid_guess and c.rigid is not None:
+            guess = guess_on_rigid_lengths(guess, values, mask, c.rigid, RIGID_TOLERANCE_MM, leave=noisy)
+        return guess
 
     # --- the scale of the diffused correction ---
     def residual_scale(self, mask: np.ndarray, confidence: np.ndarray) -> torch.Tensor:

@@ -20,7 +20,7 @@ from posefix.diffusion import CosineSchedule, NetworkConfig
 from posefix.diffusion.networks import resize_frames
 from posefix.io.dataset import find_data_root
 from posefix.models.repairer import Normalisation, Repairer, RepairerConfig
-from posefix.rigid import find_rigid_lengths
+from posefix.rigid import RigidLengths, find_rigid_lengths
 from posefix.train.loop import LoopConfig, distributed, fit, training_device
 from posefix.train.windows import augment, balanced_weights, repair_batch, training_windows
 
@@ -40,18 +40,21 @@ class TrainConfig(LoopConfig):
                                      "velocity with this decay (None: hold the edge observation)")
     init: str | None = Field(None, description="start from this Repairer's weights (name or folder) instead of at random")
     balance_actions: bool = Field(False, description="draw windows so that every action of the train split is equally likely")
+    rigid_guess: bool = Field(False, description="move the first guess of the missing joints onto the rigid lengths "
+                              "(posefix.rigid.guess_on_rigid_lengths), in training and in the trained model")
     end_weight: NonNegativeFloat = Field(0.0, description="extra loss weight on the last frames (halving per frame back from the "
                               "end): a forecaster reads those most, and they have no later observation to go by")
 
 
 def estimate_normalisation(windows: np.ndarray, rng: np.random.Generator, skeleton: str, count: int = 3000,
                            future_frames: int = 0, future_decay: float | None = None,
-                           edge_decay: float | None = None) -> Normalisation:
+                           edge_decay: float | None = None, rigid: RigidLengths | None = None) -> Normalisation:
     """Mean pose, position scale, and the RMS correction to the guess by distance to the nearest observation."""
     mean_pose = windows.mean(axis=(0, 1))
     position_scale = float(np.sqrt(((windows - mean_pose) ** 2).mean()))
     pick = windows[rng.choice(len(windows), size=min(count, len(windows)), replace=True)]
-    batch = repair_batch(pick, rng, skeleton, future_frames=future_frames, future_decay=future_decay, edge_decay=edge_decay)
+    batch = repair_batch(pick, rng, skeleton, future_frames=future_frames, future_decay=future_decay, edge_decay=edge_decay,
+                         rigid=rigid)
     squared = ((batch.clean - batch.guess) ** 2).mean(axis=-1)  # per coordinate, (B, T, J)
     span = interpolation_span(batch.mask)
     noisy = batch.confidence < 1
@@ -108,8 +111,10 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
 
     windows, actions = training_windows(root, length=config.window, stride=config.stride, phases=config.phases, with_actions=True)
     weights = balanced_weights(actions) if config.balance_actions else None
+    rigid = find_rigid_lengths(windows[::7])
+    guess_rigid = rigid if config.rigid_guess else None
     norm = estimate_normalisation(windows, np.random.default_rng(config.seed), "cmu25", future_frames=config.future_frames,
-                                  future_decay=config.future_decay, edge_decay=config.edge_decay)
+                                  future_decay=config.future_decay, edge_decay=config.edge_decay, rigid=guess_rigid)
     net_config = NetworkConfig(kind=config.network, frames=config.window, joints=windows.shape[2], width=config.width,
                                depth=config.depth, heads=config.heads)
     initial, sampler = None, {}
@@ -124,7 +129,8 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
         sampler = dict(default_steps=source.config.default_steps, default_samples=source.config.default_samples)
     model = Repairer(RepairerConfig(window=config.window, future_frames=config.future_frames, future_decay=config.future_decay,
                                     edge_decay=config.edge_decay,
-                                    network=net_config, normalisation=norm, rigid=find_rigid_lengths(windows[::7]), **sampler))
+                                    network=net_config, normalisation=norm, rigid=rigid, rigid_guess=config.rigid_guess,
+                                    **sampler))
     if initial is not None:
         model.network.load_state_dict(initial)
     network = model.network.to(device)
@@ -136,7 +142,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
         pick = windows[index]
         batch = repair_batch(augment(pick, rng, "cmu25", config.mirror, config.max_rotation_deg), rng, "cmu25",
                              future_frames=config.future_frames, future_decay=config.future_decay,
-                             edge_decay=config.edge_decay)
+                             edge_decay=config.edge_decay, rigid=guess_rigid)
         return loss_on_batch(model, net, batch, schedule, generator, device, end_weight=config.end_weight)
 
     out.mkdir(parents=True, exist_ok=True)

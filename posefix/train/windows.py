@@ -11,7 +11,8 @@ from posefix.baselines import first_guess
 from posefix.corrupt import corrupt
 from posefix.errors import PosefixInputError
 from posefix.io.dataset import load_split, windows
-from posefix.models.repairer import NOISY_CONFIDENCE
+from posefix.models.repairer import NOISY_CONFIDENCE, RIGID_TOLERANCE_MM
+from posefix.rigid import RigidLengths, guess_on_rigid_lengths
 
 # What training draws from: every benchmark pattern, with the random ones at varied rates.
 TRAIN_PATTERNS = (
@@ -78,11 +79,13 @@ class RepairBatch:
 
 
 def repair_batch(clean: np.ndarray, rng: np.random.Generator, skeleton: str, future_frames: int = 0,
-                 future_decay: float | None = None, edge_decay: float | None = None) -> RepairBatch:
+                 future_decay: float | None = None, edge_decay: float | None = None,
+                 rigid: RigidLengths | None = None) -> RepairBatch:
     """Corrupt each window with a pattern drawn from TRAIN_PATTERNS; the last ``future_frames``
     frames are always missing (a block that forecasts them, as TCD's short-term block does), their
     first guess a damped-velocity continuation when ``future_decay`` is given (``edge_decay``: the same
-    for the gaps at the window's ends; posefix.baselines.first_guess)."""
+    for the gaps at the window's ends; posefix.baselines.first_guess). With ``rigid``, the guess of the missing
+    joints of windows without noise is moved onto the rigid lengths (posefix.rigid.guess_on_rigid_lengths)."""
     corrupted = [draw_corruption(window, rng, skeleton) for window in clean]
     observed = np.stack([c.positions for c in corrupted])
     mask = np.stack([c.mask for c in corrupted])
@@ -96,5 +99,7 @@ def repair_batch(clean: np.ndarray, rng: np.random.Generator, skeleton: str, fut
         observed[empty, 0] = clean[empty, 0]
     guess = first_guess(observed, mask, edge_decay=edge_decay, future_frames=future_frames, future_decay=future_decay)
     noisy = np.array([c.noisy for c in corrupted])
+    if rigid is not None:
+        guess = guess_on_rigid_lengths(guess, observed, mask, rigid, RIGID_TOLERANCE_MM, leave=noisy)
     confidence = mask * np.where(noisy, NOISY_CONFIDENCE, 1.0)[:, None, None]
     return RepairBatch(clean=clean, observed=observed, mask=mask, guess=guess, confidence=confidence.astype(np.float32))
