@@ -20,6 +20,7 @@ import torch
 
 from posefix.bench.repair import corrupt_windows
 from posefix.io.dataset import find_data_root, load_split, windows
+from posefix.metrics import r_ade
 from posefix.models.repairer import Repairer
 
 PATTERNS = ("random-joints-0.1", "random-joints-0.4", "leg-arm", "structured-leg")
@@ -43,8 +44,7 @@ def main() -> None:
         scores[pattern] = {}
         for steps, samples in SAMPLERS:
             repaired = model.repair(observed, mask, steps=steps, samples=samples, seed=0).positions
-            error = np.linalg.norm(repaired - clean, axis=-1)[~mask].mean()
-            scores[pattern][f"{steps}x{samples}"] = round(float(error), 2)
+            scores[pattern][f"{steps}x{samples}"] = round(r_ade(repaired, clean, ~mask), 2)
         print(pattern, scores[pattern], flush=True)
     mean = {key: float(np.mean([scores[p][key] for p in PATTERNS])) for key in scores[PATTERNS[0]]}
     steps, samples = map(int, min(mean, key=mean.get).split("x"))

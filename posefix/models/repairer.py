@@ -159,9 +159,9 @@ class Repairer(ConditionalDenoiser, RepairStage):
         ``keep_lengths`` moves the repaired joints onto the skeleton's rigid
         lengths (bones measured where both ends were seen exactly, else the
         training lengths); a model trained with ``rigid_guess`` starts from a first guess on those
-        lengths either way, since that is the input it learned from. ``skeleton``, when given, must be the model's. A sequence seen to be noisy
-        (a confidence below 1, or bones of exact-labelled joints that stretch) holds the gaps at its
-        ends instead of continuing their motion.
+        lengths either way, since that is the input it learned from. ``skeleton``, when given, must
+        be the model's. A sequence seen to be noisy (a confidence below 1, or bones of exact-labelled
+        joints that stretch) holds the gaps at its ends instead of continuing their motion.
         """
         if skeleton is not None and skeleton != self.skeleton:
             raise PosefixInputError(
