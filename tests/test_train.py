@@ -15,11 +15,12 @@ TINY = dict(iterations=4, batch_size=4, width=16, depth=1, heads=2, network="fra
 
 
 def test_training_writes_checkpoints_a_loadable_model_and_resumes(tmp_path, data_root):
-    config = TrainConfig(data=str(data_root), out=str(tmp_path / "run"), end_weight=2.0, edge_decay=0.8, rigid_guess=True, **TINY)
+    config = TrainConfig(data=str(data_root), out=str(tmp_path / "run"), end_weight=2.0, edge_decay=0.8, rigid_guess=True,
+                         min_step=45, **TINY)
     final = train_repairer(config, progress=False)
     model = Repairer.from_pretrained(final)
     assert model.config.training["iterations"] == 4 and model.config.network.width == 16
-    assert model.config.training["end_weight"] == 2.0
+    assert model.config.training["end_weight"] == 2.0 and model.config.training["min_step"] == 45
     assert model.config.edge_decay == 0.8  # the first guess it was trained on is the one it repairs with
     assert model.config.rigid_guess and model.config.rigid is not None
     assert (tmp_path / "run" / "checkpoint.safetensors").is_file()
@@ -64,6 +65,8 @@ def test_end_weight_counts_the_last_frames_more_and_halves_per_frame():
         TrainConfig(end_weight=-1.0)
     with pytest.raises(ValueError, match="edge_decay"):
         TrainConfig(edge_decay=1.5)
+    with pytest.raises(ValueError, match="min_step"):
+        TrainConfig(min_step=50)  # the schedule has 50 steps, 0-49
 
 
 def test_rigid_training_guesses_sit_on_the_lengths_except_in_noisy_windows(data_root):
@@ -84,3 +87,28 @@ def test_rigid_training_guesses_sit_on_the_lengths_except_in_noisy_windows(data_
         return off[~noisy][~(plain.mask[..., a] & plain.mask[..., b])[~noisy]].mean()
 
     assert bone_error(onto.guess) < 0.25 * bone_error(plain.guess)
+
+
+def test_min_step_trains_only_on_the_noisiest_steps(data_root):
+    import torch
+
+    from posefix.diffusion import CosineSchedule
+    from posefix.train.repairer import loss_on_batch
+    from posefix.train.windows import repair_batch, training_windows
+
+    model = Repairer.from_pretrained("cmu25")
+    batch = repair_batch(training_windows(data_root, stride=50, phases=[0.0])[:256], np.random.default_rng(0), "cmu25")
+    schedule = CosineSchedule(model.config.diffusion_steps, model.config.schedule_offset, model.config.max_beta)
+    drawn = []
+
+    def recording_network(inputs, t):  # predicts zero velocity, remembers the steps it was called at
+        drawn.append(t)
+        return torch.zeros(inputs.shape[:-1] + (3,))
+
+    for min_step in (0, 45):
+        drawn.clear()
+        loss = loss_on_batch(model, recording_network, batch, schedule, torch.Generator().manual_seed(0), "cpu",
+                             min_step=min_step)
+        steps = torch.cat(drawn)
+        assert torch.isfinite(loss) and steps.max() <= 49
+        assert steps.min() == min_step  # 256 draws reach the lowest step allowed, never below it

@@ -44,6 +44,8 @@ class TrainConfig(LoopConfig):
                               "(posefix.rigid.guess_on_rigid_lengths), in training and in the trained model")
     end_weight: NonNegativeFloat = Field(0.0, description="extra loss weight on the last frames (halving per frame back from the "
                               "end): a forecaster reads those most, and they have no later observation to go by")
+    min_step: int = Field(0, ge=0, le=49, description="draw training steps from min_step to the noisiest only: a few-step "
+                                     "sampler calls the network first at the noisiest step, where its estimate is decided")
 
 
 def estimate_normalisation(windows: np.ndarray, rng: np.random.Generator, skeleton: str, count: int = 3000,
@@ -77,16 +79,17 @@ def frame_weights(frames: int, end_weight: float) -> torch.Tensor:
 
 
 def loss_on_batch(model: Repairer, network, batch, schedule: CosineSchedule, generator: torch.Generator, device,
-                  end_weight: float = 0.0) -> torch.Tensor:
-    """x0-space MSE of the correction, weighted by clamp(SNR, 1, 5) and per frame (``frame_weights``);
-    missing and observed entries are averaged separately so that noisy windows do not drown the occluded ones."""
+                  end_weight: float = 0.0, min_step: int = 0) -> torch.Tensor:
+    """x0-space MSE of the correction at a step drawn from ``min_step`` to the noisiest, weighted by clamp(SNR, 1, 5)
+    and per frame (``frame_weights``); missing and observed entries are averaged separately so that noisy windows
+    do not drown the occluded ones."""
     clean = torch.from_numpy(batch.clean).to(device)
     guess = torch.from_numpy(batch.guess).to(device)
     mask = torch.from_numpy(batch.mask.astype(np.float32)).to(device)
     confidence = torch.from_numpy(batch.confidence).to(device)
     target = (clean - guess) / model.residual_scale(batch.mask, batch.confidence).to(device)
     b = len(clean)
-    t = torch.randint(0, schedule.num_steps, (b,), generator=generator).to(device)
+    t = torch.randint(min_step, schedule.num_steps, (b,), generator=generator).to(device)
     noise = torch.randn(target.shape, generator=generator).to(device)
     x_t = schedule.add_noise(target, noise, t)
     a, s = schedule.signal_and_noise(t)
@@ -143,7 +146,8 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
         batch = repair_batch(augment(pick, rng, "cmu25", config.mirror, config.max_rotation_deg), rng, "cmu25",
                              future_frames=config.future_frames, future_decay=config.future_decay,
                              edge_decay=config.edge_decay, rigid=guess_rigid)
-        return loss_on_batch(model, net, batch, schedule, generator, device, end_weight=config.end_weight)
+        return loss_on_batch(model, net, batch, schedule, generator, device, end_weight=config.end_weight,
+                             min_step=config.min_step)
 
     out.mkdir(parents=True, exist_ok=True)
     if rank == 0:
@@ -158,6 +162,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
             "iterations": config.iterations, "batch_size": config.batch_size * world, "processes": world,
             "wall_time_s": round(elapsed, 1), "machine": f"{platform.machine()}, {torch.get_num_threads()} threads, {device}",
             "seed": config.seed, "initialised_from": config.init, "end_weight": config.end_weight,
+            "min_step": config.min_step,
         }})
         model.save_pretrained(out / "final")
     if world > 1:
