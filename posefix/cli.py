@@ -308,8 +308,8 @@ def train_repairer_command(
                                      "(the frames a forecaster reads most; 0 weighs every frame alike)."),
     rigid_guess: bool = typer.Option(False, "--rigid-guess", help="Move the first guess of the missing joints onto the "
                                      "skeleton's rigid lengths (a long gap at a window's end then starts near the body)."),
-    min_step: int = typer.Option(0, help="Train only on diffusion steps from this one to the noisiest (49): the shipped "
-                                 "2-step sampler decides its estimate at the noisiest step (0 trains on every step)."),
+    min_step: int = typer.Option(0, help="Train only on diffusion steps from this one to the noisiest (49): a few-step "
+                                 "sampler decides its estimate there, and cmu25's calls step 49 only (0 trains on every step)."),
     ema: float = typer.Option(0.999, help="Decay of the weights' moving average (lower it for a short fine-tune)."),
 ):
     """Train a Repairer on the train split only (P1 windows, every corruption pattern, mirroring).

@@ -101,7 +101,7 @@ def test_min_step_trains_only_on_the_noisiest_steps(data_root):
     schedule = CosineSchedule(model.config.diffusion_steps, model.config.schedule_offset, model.config.max_beta)
     drawn = []
 
-    def recording_network(inputs, t):  # predicts zero velocity, remembers the steps it was called at
+    def recording_network(inputs, t):  # outputs v = 0 and remembers the steps it was called at
         drawn.append(t)
         return torch.zeros(inputs.shape[:-1] + (3,))
 
