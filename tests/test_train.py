@@ -92,13 +92,11 @@ def test_rigid_training_guesses_sit_on_the_lengths_except_in_noisy_windows(data_
 def test_min_step_trains_only_on_the_noisiest_steps(data_root):
     import torch
 
-    from posefix.diffusion import CosineSchedule
     from posefix.train.repairer import loss_on_batch
     from posefix.train.windows import repair_batch, training_windows
 
     model = Repairer.from_pretrained("cmu25")
     batch = repair_batch(training_windows(data_root, stride=50, phases=[0.0])[:256], np.random.default_rng(0), "cmu25")
-    schedule = CosineSchedule(model.config.diffusion_steps, model.config.schedule_offset, model.config.max_beta)
     drawn = []
 
     def recording_network(inputs, t):  # outputs v = 0 and remembers the steps it was called at
@@ -107,7 +105,7 @@ def test_min_step_trains_only_on_the_noisiest_steps(data_root):
 
     for min_step in (0, 45):
         drawn.clear()
-        loss = loss_on_batch(model, recording_network, batch, schedule, torch.Generator().manual_seed(0), "cpu",
+        loss = loss_on_batch(model, recording_network, batch, model.schedule, torch.Generator().manual_seed(0), "cpu",
                              min_step=min_step)
         steps = torch.cat(drawn)
         assert torch.isfinite(loss) and steps.max() <= 49
