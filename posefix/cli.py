@@ -311,6 +311,9 @@ def train_repairer_command(
     min_step: int = typer.Option(0, help="Train only on diffusion steps from this one to the noisiest (49): a few-step "
                                  "sampler decides its estimate there, and cmu25's calls step 49 only (0 trains on every step)."),
     ema: float = typer.Option(0.999, help="Decay of the weights' moving average (lower it for a short fine-tune)."),
+    pattern: Optional[list[str]] = typer.Option(None, help="Corruption drawn per window; repeat the option, and a name, "
+                                                "to draw it more often (random-joints: a rate from 0.05-0.7). "
+                                                "Default: every benchmark pattern, random-joints twice."),
 ):
     """Train a Repairer on the train split only (P1 windows, every corruption pattern, mirroring).
 
@@ -323,7 +326,7 @@ def train_repairer_command(
                          stride=stride, phases=phase, checkpoint_every=checkpoint_every, window=window,
                          future_frames=future_frames, future_decay=future_decay, edge_decay=edge_decay, init=init,
                          balance_actions=balance_actions, warmup=warmup, end_weight=end_weight, rigid_guess=rigid_guess,
-                         min_step=min_step, ema=ema)
+                         min_step=min_step, ema=ema, **({"patterns": tuple(pattern)} if pattern else {}))
     final = train_repairer(config, resume=resume)
     console.print(f"wrote {final}")
 
@@ -435,6 +438,15 @@ def demo(
     run_demo(output, pattern=pattern, seed=seed, console=console)
 
 
+# Config fields whose option is repeated once per item, and so is named in the singular.
+REPEATED_OPTIONS = {"phases": "phase", "patterns": "pattern"}
+
+
+def option_name(location) -> str:
+    field = str(location[0]) if location else ""
+    return REPEATED_OPTIONS.get(field, field).replace("_", "-")
+
+
 def main() -> None:
     try:
         app()
@@ -443,7 +455,7 @@ def main() -> None:
         sys.exit(2)
     except ValidationError as exc:
         # A setting the options accept but the config does not (a negative weight, say): name the option.
-        reasons = "; ".join(f"--{'.'.join(map(str, e['loc'])).replace('_', '-')}: {e['msg']}" for e in exc.errors())
+        reasons = "; ".join(f"--{option_name(e['loc'])}: {e['msg']}" for e in exc.errors())
         err_console.print(f"[red]error:[/red] {reasons}", highlight=False)
         sys.exit(2)
 

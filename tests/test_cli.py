@@ -71,6 +71,7 @@ def test_convert_corrupt_repair_predict_plot(tmp_path, data_root, clean_file):
         (("plot", "{clean}", "-o", "{tmp}/x.jpg"), ".png"),
         (("train", "repairer", "--end-weight", "-1", "--out", "{tmp}/run"), "--end-weight: Input should be greater"),
         (("train", "refiner", "--iterations", "0", "--out", "{tmp}/run"), "--iterations: Input should be greater"),
+        (("train", "repairer", "--pattern", "leg", "--out", "{tmp}/run"), "--pattern: Value error, unknown training corruption"),
     ],
 )
 def test_bad_input_exits_2_with_one_line_reason(tmp_path, clean_file, walking, args, message):

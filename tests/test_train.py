@@ -110,3 +110,30 @@ def test_min_step_trains_only_on_the_noisiest_steps(data_root):
         steps = torch.cat(drawn)
         assert torch.isfinite(loss) and steps.max() <= 49
         assert steps.min() == min_step  # 256 draws reach the lowest step allowed, never below it
+
+
+def test_training_draws_only_the_chosen_patterns_and_rejects_unknown_ones(data_root):
+    from posefix import skeletons
+    from posefix.train.windows import repair_batch, training_windows
+
+    windows = training_windows(data_root, stride=50, phases=[0.0])[:64]
+    batch = repair_batch(windows, np.random.default_rng(0), "cmu25", patterns=("leg-arm",))
+    skeleton = skeletons.get("cmu25")
+    limbs = skeleton.limb("left_arm") + skeleton.limb("right_leg")
+    others = np.setdiff1d(np.arange(windows.shape[2]), limbs)
+    assert batch.mask[..., others].all() and (batch.confidence[batch.mask] == 1).all()  # nothing else hidden, no noise
+    assert 0.3 < 1 - batch.mask[..., limbs].mean() < 0.5  # leg-arm hides each of those joints with probability 0.4
+    assert TrainConfig(patterns=["leg-arm", "random-joints"]).patterns == ("leg-arm", "random-joints")
+    with pytest.raises(ValueError, match="unknown training corruption 'leg'"):
+        TrainConfig(patterns=["leg"])
+
+
+def test_fine_tuning_keeps_the_source_scales_when_the_patterns_change(tmp_path, data_root):
+    source = train_repairer(TrainConfig(data=str(data_root), out=str(tmp_path / "a"), **TINY), progress=False)
+    tuned = train_repairer(TrainConfig(data=str(data_root), out=str(tmp_path / "b"), init=str(source), seed=1,
+                                       patterns=["leg-arm"], **TINY), progress=False)
+    assert Repairer.from_pretrained(tuned).config.normalisation == Repairer.from_pretrained(source).config.normalisation
+    assert Repairer.from_pretrained(tuned).config.training["patterns"] == ["leg-arm"]
+    fresh = train_repairer(TrainConfig(data=str(data_root), out=str(tmp_path / "c"), patterns=["leg-arm"], **TINY),
+                           progress=False)
+    assert Repairer.from_pretrained(fresh).config.normalisation != Repairer.from_pretrained(source).config.normalisation

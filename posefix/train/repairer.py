@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.distributed as dist
-from pydantic import Field, NonNegativeFloat, PositiveInt
+from pydantic import Field, NonNegativeFloat, PositiveInt, field_validator
 
 from posefix.baselines import interpolation_span
 from posefix.diffusion import CosineSchedule, NetworkConfig
@@ -22,7 +22,7 @@ from posefix.io.dataset import find_data_root
 from posefix.models.repairer import Normalisation, Repairer, RepairerConfig
 from posefix.rigid import RigidLengths, find_rigid_lengths
 from posefix.train.loop import LoopConfig, distributed, fit, training_device
-from posefix.train.windows import augment, balanced_weights, repair_batch, training_windows
+from posefix.train.windows import TRAIN_PATTERNS, augment, balanced_weights, check_train_patterns, repair_batch, training_windows
 
 
 class TrainConfig(LoopConfig):
@@ -46,17 +46,25 @@ class TrainConfig(LoopConfig):
                               "end): a forecaster reads those most, and they have no later observation to go by")
     min_step: int = Field(0, ge=0, le=49, description="draw training steps from min_step to the noisiest only: a few-step "
                                      "sampler calls the network first at the noisiest step, where its estimate is decided")
+    patterns: tuple[str, ...] = Field(TRAIN_PATTERNS, description="corruptions drawn per window (repeat one to draw it "
+                                      "more often); random-joints draws its rate from 0.05-0.7")
+
+    @field_validator("patterns")
+    @classmethod
+    def _known_patterns(cls, value):
+        return check_train_patterns(value)
 
 
 def estimate_normalisation(windows: np.ndarray, rng: np.random.Generator, skeleton: str, count: int = 3000,
                            future_frames: int = 0, future_decay: float | None = None,
-                           edge_decay: float | None = None, rigid: RigidLengths | None = None) -> Normalisation:
+                           edge_decay: float | None = None, rigid: RigidLengths | None = None,
+                           patterns=TRAIN_PATTERNS) -> Normalisation:
     """Mean pose, position scale, and the RMS correction to the guess by distance to the nearest observation."""
     mean_pose = windows.mean(axis=(0, 1))
     position_scale = float(np.sqrt(((windows - mean_pose) ** 2).mean()))
     pick = windows[rng.choice(len(windows), size=min(count, len(windows)), replace=True)]
     batch = repair_batch(pick, rng, skeleton, future_frames=future_frames, future_decay=future_decay, edge_decay=edge_decay,
-                         rigid=rigid)
+                         rigid=rigid, patterns=patterns)
     squared = ((batch.clean - batch.guess) ** 2).mean(axis=-1)  # per coordinate, (B, T, J)
     span = interpolation_span(batch.mask)
     noisy = batch.confidence < 1
@@ -116,11 +124,9 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
     weights = balanced_weights(actions) if config.balance_actions else None
     rigid = find_rigid_lengths(windows[::7])
     guess_rigid = rigid if config.rigid_guess else None
-    norm = estimate_normalisation(windows, np.random.default_rng(config.seed), "cmu25", future_frames=config.future_frames,
-                                  future_decay=config.future_decay, edge_decay=config.edge_decay, rigid=guess_rigid)
     net_config = NetworkConfig(kind=config.network, frames=config.window, joints=windows.shape[2], width=config.width,
                                depth=config.depth, heads=config.heads)
-    initial, sampler = None, {}
+    initial, sampler, norm = None, {}, None
     if config.init:
         # Start from trained weights (a Repairer of another window length keeps everything but its frame table),
         # and keep the sampler they were tuned for.
@@ -130,6 +136,13 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
         if net_config.kind == "frames":
             initial = resize_frames(initial, config.window)
         sampler = dict(default_steps=source.config.default_steps, default_samples=source.config.default_samples)
+        if source.config.window == config.window:
+            # The weights predict corrections in the source's units: keep its scales even when the corruptions change.
+            norm = source.config.normalisation
+    if norm is None:
+        norm = estimate_normalisation(windows, np.random.default_rng(config.seed), "cmu25", future_frames=config.future_frames,
+                                      future_decay=config.future_decay, edge_decay=config.edge_decay, rigid=guess_rigid,
+                                      patterns=config.patterns)
     model = Repairer(RepairerConfig(window=config.window, future_frames=config.future_frames, future_decay=config.future_decay,
                                     edge_decay=config.edge_decay,
                                     network=net_config, normalisation=norm, rigid=rigid, rigid_guess=config.rigid_guess,
@@ -145,7 +158,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
         pick = windows[index]
         batch = repair_batch(augment(pick, rng, "cmu25", config.mirror, config.max_rotation_deg), rng, "cmu25",
                              future_frames=config.future_frames, future_decay=config.future_decay,
-                             edge_decay=config.edge_decay, rigid=guess_rigid)
+                             edge_decay=config.edge_decay, rigid=guess_rigid, patterns=config.patterns)
         return loss_on_batch(model, net, batch, schedule, generator, device, end_weight=config.end_weight,
                              min_step=config.min_step)
 
@@ -162,7 +175,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
             "iterations": config.iterations, "batch_size": config.batch_size * world, "processes": world,
             "wall_time_s": round(elapsed, 1), "machine": f"{platform.machine()}, {torch.get_num_threads()} threads, {device}",
             "seed": config.seed, "initialised_from": config.init, "end_weight": config.end_weight,
-            "min_step": config.min_step,
+            "min_step": config.min_step, "patterns": list(config.patterns),
         }})
         model.save_pretrained(out / "final")
     if world > 1:

@@ -8,7 +8,7 @@ import numpy as np
 
 from posefix import skeletons
 from posefix.baselines import first_guess
-from posefix.corrupt import corrupt
+from posefix.corrupt import PATTERNS, corrupt
 from posefix.errors import PosefixInputError
 from posefix.io.dataset import load_split, windows
 from posefix.models.repairer import NOISY_CONFIDENCE, RIGID_TOLERANCE_MM
@@ -62,8 +62,18 @@ def augment(batch: np.ndarray, rng: np.random.Generator, skeleton: str, mirror: 
     return out
 
 
-def draw_corruption(clean: np.ndarray, rng: np.random.Generator, skeleton: str):
-    pattern = TRAIN_PATTERNS[rng.integers(len(TRAIN_PATTERNS))]
+def check_train_patterns(patterns) -> tuple[str, ...]:
+    """The patterns a training run may draw from: benchmark names, or ``random-joints`` (a rate drawn per window)."""
+    allowed = set(PATTERNS) | {"random-joints"}
+    unknown = [p for p in patterns if p not in allowed]
+    if unknown or not patterns:
+        raise ValueError(f"unknown training corruption {', '.join(map(repr, unknown)) or '(none given)'}; "
+                         f"choose from random-joints, {', '.join(PATTERNS)} (repeat a name to draw it more often)")
+    return tuple(patterns)
+
+
+def draw_corruption(clean: np.ndarray, rng: np.random.Generator, skeleton: str, patterns=TRAIN_PATTERNS):
+    pattern = patterns[rng.integers(len(patterns))]
     if pattern == "random-joints":
         pattern = f"random-joints-{rng.uniform(0.05, 0.7):.3f}"
     return corrupt(clean, pattern, rng, skeleton)
@@ -80,13 +90,13 @@ class RepairBatch:
 
 def repair_batch(clean: np.ndarray, rng: np.random.Generator, skeleton: str, future_frames: int = 0,
                  future_decay: float | None = None, edge_decay: float | None = None,
-                 rigid: RigidLengths | None = None) -> RepairBatch:
-    """Corrupt each window with a pattern drawn from TRAIN_PATTERNS; the last ``future_frames``
+                 rigid: RigidLengths | None = None, patterns=TRAIN_PATTERNS) -> RepairBatch:
+    """Corrupt each window with a pattern drawn from ``patterns`` (repeats weigh a pattern more); the last ``future_frames``
     frames are always missing (a block that forecasts them, as TCD's short-term block does), their
     first guess a damped-velocity continuation when ``future_decay`` is given (``edge_decay``: the same
     for the gaps at the window's ends; posefix.baselines.first_guess). With ``rigid``, the guess of the missing
     joints of windows without noise is moved onto the rigid lengths (posefix.rigid.guess_on_rigid_lengths)."""
-    corrupted = [draw_corruption(window, rng, skeleton) for window in clean]
+    corrupted = [draw_corruption(window, rng, skeleton, patterns) for window in clean]
     observed = np.stack([c.positions for c in corrupted])
     mask = np.stack([c.mask for c in corrupted])
     if future_frames:
