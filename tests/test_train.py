@@ -126,6 +126,8 @@ def test_training_draws_only_the_chosen_patterns_and_rejects_unknown_ones(data_r
     assert TrainConfig(patterns=["leg-arm", "random-joints"]).patterns == ("leg-arm", "random-joints")
     with pytest.raises(ValueError, match="unknown training corruption 'leg'"):
         TrainConfig(patterns=["leg"])
+    with pytest.raises(ValueError, match="no training corruption given"):
+        TrainConfig(patterns=[])
 
 
 def test_fine_tuning_keeps_the_source_scales_when_the_patterns_change(tmp_path, data_root):

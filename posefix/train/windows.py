@@ -66,9 +66,11 @@ def check_train_patterns(patterns) -> tuple[str, ...]:
     """The patterns a training run may draw from: benchmark names, or ``random-joints`` (a rate drawn per window)."""
     allowed = set(PATTERNS) | {"random-joints"}
     unknown = [p for p in patterns if p not in allowed]
-    if unknown or not patterns:
-        raise ValueError(f"unknown training corruption {', '.join(map(repr, unknown)) or '(none given)'}; "
-                         f"choose from random-joints, {', '.join(PATTERNS)} (repeat a name to draw it more often)")
+    choices = f"choose from random-joints, {', '.join(PATTERNS)} (repeat a name to draw it more often)"
+    if not patterns:
+        raise ValueError(f"no training corruption given; {choices}")
+    if unknown:
+        raise ValueError(f"unknown training corruption {', '.join(map(repr, unknown))}; {choices}")
     return tuple(patterns)
 
 
