@@ -145,16 +145,25 @@ def low_rank_complete(positions: np.ndarray, mask: np.ndarray, rank: int = 12, i
     filled = interpolate_missing(positions, mask)
     shape = filled.shape
     frames, joints = shape[-3], shape[-2]
-    matrix = filled.reshape(-1, frames, joints * 3)
+    matrix = filled.reshape(-1, frames, joints * 3).astype(np.float64)
     observed = np.repeat(np.asarray(mask, dtype=bool)[..., None], 3, axis=-1).reshape(matrix.shape)
     target = matrix.copy()
     k = min(rank, frames - 1, joints * 3)
     for _ in range(iterations):
         mean = matrix.mean(axis=1, keepdims=True)
-        u, s, vt = np.linalg.svd(matrix - mean, full_matrices=False)
-        approx = (u[..., :k] * s[:, None, :k]) @ vt[:, :k] + mean
-        matrix = np.where(observed, target, approx)
+        matrix = np.where(observed, target, rank_k_projection(matrix - mean, k) + mean)
     return matrix.reshape(shape)
+
+
+def rank_k_projection(matrices: np.ndarray, k: int) -> np.ndarray:
+    """The best rank-``k`` approximation of each (m, n) matrix, as a truncated SVD gives it, from the eigenvectors
+    of the smaller Gram matrix: several times faster than a batched SVD on windows this small (float64 keeps
+    the squared condition number harmless)."""
+    if matrices.shape[-2] <= matrices.shape[-1]:
+        top = np.linalg.eigh(matrices @ matrices.swapaxes(-1, -2))[1][..., -k:]
+        return top @ (top.swapaxes(-1, -2) @ matrices)
+    top = np.linalg.eigh(matrices.swapaxes(-1, -2) @ matrices)[1][..., -k:]
+    return (matrices @ top) @ top.swapaxes(-1, -2)
 
 
 class PCACompletion(RepairStage):

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from posefix.baselines import LinearInterpolation, PCACompletion, interpolate_missing
+from posefix.baselines import LinearInterpolation, PCACompletion, interpolate_missing, rank_k_projection
 from posefix.errors import PosefixInputError
 
 
@@ -35,6 +35,15 @@ def test_pca_completion_recovers_low_rank_motion(walking):
     err = lambda x: np.linalg.norm(x - clean, axis=-1)[~mask].mean()  # noqa: E731
     assert err(pca) < err(linear)
     np.testing.assert_array_equal(pca[mask], clean[mask])  # observed joints kept exactly
+
+
+@pytest.mark.parametrize("shape", [(4, 50, 75), (3, 90, 30)])
+def test_rank_k_projection_equals_the_truncated_svd_for_wide_and_tall_windows(shape):
+    matrices = np.random.default_rng(0).normal(size=shape)
+    u, s, vt = np.linalg.svd(matrices, full_matrices=False)
+    truncated = (u[..., :12] * s[:, None, :12]) @ vt[:, :12]
+    np.testing.assert_allclose(rank_k_projection(matrices, 12), truncated, atol=1e-9)
+    assert np.linalg.matrix_rank(rank_k_projection(matrices, 12)[0]) == 12
 
 
 def test_extrapolate_future_continues_the_last_step_with_decay():
