@@ -157,8 +157,8 @@ def low_rank_complete(positions: np.ndarray, mask: np.ndarray, rank: int = 12, i
 
 def rank_k_projection(matrices: np.ndarray, k: int) -> np.ndarray:
     """The best rank-``k`` approximation of each (m, n) matrix, as a truncated SVD gives it, from the eigenvectors
-    of the smaller Gram matrix: several times faster than a batched SVD on windows this small (float64 keeps
-    the squared condition number harmless)."""
+    of the smaller Gram matrix: 1.4-1.9x faster than a batched SVD on 50-frame windows (float64 keeps the
+    squared condition number harmless)."""
     if matrices.shape[-2] <= matrices.shape[-1]:
         top = np.linalg.eigh(matrices @ matrices.swapaxes(-1, -2))[1][..., -k:]
         return top @ (top.swapaxes(-1, -2) @ matrices)
