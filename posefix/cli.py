@@ -60,7 +60,8 @@ def convert(
 @app.command("corrupt")
 def corrupt_command(
     source: Path = typer.Argument(..., help="A complete .npz sequence."),
-    pattern: str = typer.Option(..., "--pattern", "-p", help="random-joints-P, leg-arm, structured-leg, missing-frames, gauss-SIGMA or estimator."),
+    pattern: str = typer.Option(..., "--pattern", "-p", help="random-joints-P, leg-arm, structured-leg, missing-frames, gauss-SIGMA or estimator "
+                                 "(PROTOCOLS.md); leg-arm-mirrored and structured-leg-mirrored hide the other side."),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output .npz (default: SOURCE.corrupted.npz)."),
     seed: int = typer.Option(0, help="Seed of the random draws."),
 ):
@@ -206,7 +207,8 @@ def bench(
     quick: bool = typer.Option(False, "--quick", help="Every 5th window only: a smoke test in under a minute."),
     seed: int = typer.Option(0, help="Seed of the corruptions."),
     corruption: Optional[list[str]] = typer.Option(None, help="With repair/forecast/pipeline: only this corruption "
-                                                   "(repeat the option; default: every pattern of PROTOCOLS.md)."),
+                                                   "(repeat the option; default: every pattern of PROTOCOLS.md; leg-arm-mirrored and "
+                                                   "structured-leg-mirrored hide the other side of the body)."),
 ):
     """Run the fixed benchmark and print its tables (baselines beside every method)."""
     from rich.progress import Progress
@@ -215,12 +217,9 @@ def bench(
     from posefix.bench import report
     from posefix.bench.protocols import protocol_windows
     from posefix.bench.records import write_json
-    from posefix.corrupt import PATTERNS
+    from posefix.corrupt import PATTERNS, check_patterns
 
-    patterns = list(corruption) if corruption else list(PATTERNS)
-    unknown = [p for p in patterns if p not in PATTERNS]
-    if unknown:
-        raise PosefixInputError(f"unknown corruption {', '.join(unknown)}; available: {', '.join(PATTERNS)}")
+    patterns = check_patterns(corruption) if corruption else list(PATTERNS)
     windows = protocol_windows(protocol, data, task="repair" if task in (Task.repair, Task.speed) else "forecast", quick=quick)
     repairer = None if model == "none" else _repair_stage(RepairMethod.repairer, model)
     console.print(f"{protocol}: {len(windows.windows)} test windows{' (quick subset)' if quick else ''}")

@@ -3,7 +3,7 @@
     posefix bench --task repair --json runs/repair.json
     posefix bench --task speed --json runs/speed.json
     python scripts/write_card.py pretrained/cmu25-repairer --repair runs/repair.json --speed runs/speed.json \
-        --command "posefix train repairer ..."
+        [--mirrored runs/repair-mirrored.json] --command "posefix train repairer ..."
 
 Every number in the card comes from those records; nothing is typed in by hand.
 """
@@ -31,6 +31,7 @@ def main() -> None:
     parser.add_argument("folder", type=Path)
     parser.add_argument("--repair", type=Path, required=True, help="JSON of `posefix bench --task repair`")
     parser.add_argument("--speed", type=Path, required=True, help="JSON of `posefix bench --task speed`")
+    parser.add_argument("--mirrored", type=Path, help="JSON of `posefix bench --task repair` with the mirrored patterns")
     parser.add_argument("--command", required=True, help="the exact training command(s)")
     parser.add_argument("--note", default="", help="anything else about how the weights were made")
     parser.add_argument("--limit", action="append", default=[], help="a known limit (repeat the option)")
@@ -66,6 +67,21 @@ def main() -> None:
     if config.get("rigid_guess") and rigid:
         guess_text += (" whose missing joints are first moved onto the rigid lengths below (so that a long gap at a "
                        "window's end starts near the body, not where a fast motion would carry it)")
+    mirrored_text = ""
+    if args.mirrored:
+        sides = [r for r in json.loads(args.mirrored.read_text()) if r["metric"] == "r-ADE"]
+        command = "posefix bench --task repair " + " ".join(f"--corruption {c}" for c in dict.fromkeys(r["corruption"] for r in sides))
+        mirrored_text = f"""
+## Occlusions on the other side of the body (`{command}`)
+
+The protocol's whole-limb patterns hide the left arm and the right leg only, and so did training
+(mirroring the motion does not move them); `leg-arm-mirrored` and `structured-leg-mirrored` hide the
+right arm and the left leg instead. A window missing more than twice as much on those limbs as on
+the {' and the '.join(limb.replace('_', ' ') for limb in config.get('occluded_limbs') or ['no limb'])} is repaired as its mirror image
+(config `occluded_limbs`). r-ADE (mm):
+
+{markdown_table(sides, 'method', 'corruption')}
+"""
     limits = "\n## Known limits\n\n" + "\n".join(f"- {limit}" for limit in args.limit) + "\n" if args.limit else ""
     card = f"""# {args.folder.name}
 
@@ -105,7 +121,7 @@ paper's network (12 layers, 64 channels, one token per coordinate, DDPM 50 steps
 timed in the same run: {reference_ms / default_ms:.0f}x slower than the default ({default}).
 
 {markdown_table(speed, 'method', 'metric')}
-{limits}"""
+{mirrored_text}{limits}"""
     (args.folder / "CARD.md").write_text(card)
     print(f"wrote {args.folder / 'CARD.md'}")
 

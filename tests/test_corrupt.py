@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from posefix import skeletons
-from posefix.corrupt import PATTERNS, corrupt
+from posefix.corrupt import PATTERNS, check_patterns, corrupt
 from posefix.errors import PosefixInputError
 
 
@@ -79,3 +79,19 @@ def test_bad_input(clean):
     broken[0, 0] = np.nan
     with pytest.raises(PosefixInputError, match="NaN"):
         corrupt(broken, "leg-arm", 0, "cmu25")
+
+
+@pytest.mark.parametrize("pattern", ["leg-arm", "structured-leg"])
+def test_mirrored_patterns_hide_the_mirror_image_joints(clean, pattern):
+    cmu25 = skeletons.get("cmu25")
+    protocol = corrupt(clean, pattern, 3, "cmu25")
+    mirrored = corrupt(clean, f"{pattern}-mirrored", 3, "cmu25")
+    np.testing.assert_array_equal(mirrored.mask, protocol.mask[:, cmu25.mirror_permutation()])
+    assert not mirrored.mask[:, cmu25.limb("left_leg")].all() and mirrored.mask[:, cmu25.limb("right_leg")].all()
+
+
+def test_benchmark_names_are_checked_with_the_choices_listed():
+    assert check_patterns(["leg-arm-mirrored", "estimator"]) == ["leg-arm-mirrored", "estimator"]
+    with pytest.raises(PosefixInputError, match="unknown corruption left-leg; available: random-joints-0.1.*structured-leg-mirrored"):
+        check_patterns(["left-leg"])
+    assert "leg-arm-mirrored" not in PATTERNS  # not part of the protocol: never run by default

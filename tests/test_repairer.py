@@ -116,3 +116,28 @@ def test_rigid_guess_puts_the_guess_of_a_long_trailing_gap_back_on_the_bone(untr
     lengths = [np.linalg.norm(m.first_guess(values[None], mask[None])[0, 38:, 7] - values[38:, 6], axis=-1) for m in (plain, onto)]
     assert np.abs(lengths[0] - bone).max() > 1.0  # a straight-line continuation leaves the bone
     np.testing.assert_allclose(lengths[1], bone, atol=0.05)
+
+
+def test_windows_missing_mostly_the_untrained_side_are_repaired_mirrored(walking):
+    from posefix import skeletons
+
+    skeleton = skeletons.get("cmu25")
+    norm = Normalisation(mean_pose=walking.positions.mean(0).tolist(), position_scale=100.0, residual_scale_by_span=[30.0] * 51)
+    config = RepairerConfig(network=NetworkConfig(kind="frames", width=32, depth=1, heads=4), normalisation=norm,
+                            occluded_limbs=["right_leg"])
+    repairer = Repairer(config)
+    mask = np.ones((4, 50, 25), dtype=bool)
+    mask[0][10:20, skeleton.limb("left_leg")] = False  # only the mirror image of the trained limb: mirrored
+    mask[1][10:20, skeleton.limb("right_leg")] = False  # the trained limb itself
+    mask[2][10:20, skeleton.limb("left_leg") + skeleton.limb("right_leg")] = False  # both sides alike
+    mask[3][10:20, skeleton.limb("left_leg")] = False  # mostly the mirror image, one trained joint: still mirrored
+    mask[3][15, skeleton.limb("right_leg")[0]] = False
+    np.testing.assert_array_equal(repairer.mirrored_windows(mask), [True, False, False, True])
+    # The repair of a mirrored window, mirrored back, is the repair of the window on the other side.
+    clean = walking.positions[:50]
+    flipped = skeleton.mirror(clean)
+    right = repairer.repair(np.where(mask[1][..., None], flipped, np.nan), mask[1], seed=0).positions
+    left = repairer.repair(np.where(mask[0][..., None], clean, np.nan), mask[0], seed=0).positions
+    np.testing.assert_allclose(skeleton.mirror(left), right, atol=1e-3)
+    with pytest.raises(ValueError, match="unknown limb 'tail'"):
+        RepairerConfig(network=config.network, normalisation=norm, occluded_limbs=["tail"])

@@ -69,3 +69,25 @@ def test_last_frame_is_scored_apart_and_is_the_hardest(records):
     for pattern in ("random-joints-0.4", "leg-arm"):
         last = value(records, "repairer", pattern, "r-ADE last frame")
         assert value(records, "repairer", pattern) < last < value(records, "linear-interp", pattern, "r-ADE last frame")
+
+
+def test_an_occluded_left_leg_is_repaired_as_well_as_a_right_one(data_root):
+    # Training hid whole limbs on the left arm and right leg only; the mirrored gap is repaired mirrored.
+    from posefix.bench.repair import corrupt_windows
+    from posefix.metrics import r_ade
+
+    repairer = Repairer.from_pretrained("cmu25")
+    assert repairer.config.occluded_limbs == ["left_arm", "right_leg"]
+    unmirrored = Repairer(repairer.config.model_copy(update={"occluded_limbs": None}), repairer.network)
+    windows = p1_windows(data_root, task="repair", quick=True).windows
+    _, right = corrupt_windows(windows, "structured-leg", "cmu25", seed=0)
+    _, left = corrupt_windows(windows, "structured-leg-mirrored", "cmu25", seed=0)
+
+    def error(model, mask):
+        return r_ade(model.repair(np.where(mask[..., None], windows, np.nan), mask, seed=0).positions, windows, ~mask)
+
+    assert repairer.mirrored_windows(left).all() and not repairer.mirrored_windows(right).any()
+    assert error(repairer, left) < 1.2 * error(repairer, right)
+    assert error(unmirrored, left) > 1.4 * error(repairer, left)
+    np.testing.assert_array_equal(repairer.repair(np.where(right[..., None], windows, np.nan), right, seed=0).positions,
+                                  unmirrored.repair(np.where(right[..., None], windows, np.nan), right, seed=0).positions)

@@ -71,7 +71,7 @@ def test_end_weight_counts_the_last_frames_more_and_halves_per_frame():
 
 def test_rigid_training_guesses_sit_on_the_lengths_except_in_noisy_windows(data_root):
     from posefix.rigid import find_rigid_lengths
-    from posefix.train.windows import repair_batch, training_windows
+    from posefix.train.windows import occluded_limbs, repair_batch, training_windows
 
     windows = training_windows(data_root, stride=50, phases=[0.0])[:64]
     rigid = find_rigid_lengths(windows)
@@ -114,7 +114,7 @@ def test_min_step_trains_only_on_the_noisiest_steps(data_root):
 
 def test_training_draws_only_the_chosen_patterns_and_rejects_unknown_ones(data_root):
     from posefix import skeletons
-    from posefix.train.windows import repair_batch, training_windows
+    from posefix.train.windows import occluded_limbs, repair_batch, training_windows
 
     windows = training_windows(data_root, stride=50, phases=[0.0])[:64]
     batch = repair_batch(windows, np.random.default_rng(0), "cmu25", patterns=("leg-arm",))
@@ -128,6 +128,8 @@ def test_training_draws_only_the_chosen_patterns_and_rejects_unknown_ones(data_r
         TrainConfig(patterns=["leg"])
     with pytest.raises(ValueError, match="no training corruption given"):
         TrainConfig(patterns=[])
+    assert occluded_limbs(["structured-leg", "leg-arm", "random-joints"]) == ["right_leg", "left_arm"]
+    assert occluded_limbs(["random-joints", "missing-frames"]) is None
 
 
 def test_fine_tuning_keeps_the_source_scales_when_the_patterns_change(tmp_path, data_root):
@@ -136,6 +138,7 @@ def test_fine_tuning_keeps_the_source_scales_when_the_patterns_change(tmp_path, 
                                        patterns=["leg-arm"], **TINY), progress=False)
     assert Repairer.from_pretrained(tuned).config.normalisation == Repairer.from_pretrained(source).config.normalisation
     assert Repairer.from_pretrained(tuned).config.training["patterns"] == ["leg-arm"]
+    assert Repairer.from_pretrained(tuned).config.occluded_limbs == ["left_arm", "right_leg"]  # where leg-arm hides joints
     fresh = train_repairer(TrainConfig(data=str(data_root), out=str(tmp_path / "c"), patterns=["leg-arm"], **TINY),
                            progress=False)
     assert Repairer.from_pretrained(fresh).config.normalisation != Repairer.from_pretrained(source).config.normalisation

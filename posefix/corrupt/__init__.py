@@ -21,6 +21,22 @@ PATTERNS = (
     "leg-arm", "structured-leg", "missing-frames", "gauss-25", "gauss-50", "estimator",
 )
 NOISY_PATTERNS = ("gauss-25", "gauss-50", "estimator")
+# Not in the protocol: the whole-limb patterns on the other side of the body, to check that a model repairs both sides.
+MIRRORED_PATTERNS = ("leg-arm-mirrored", "structured-leg-mirrored")
+# The limbs each whole-limb pattern hides (the protocol's hide one side of the body only).
+LIMB_OCCLUSIONS = {
+    "leg-arm": ("left_arm", "right_leg"), "structured-leg": ("right_leg",),
+    "leg-arm-mirrored": ("right_arm", "left_leg"), "structured-leg-mirrored": ("left_leg",),
+}
+
+
+def check_patterns(patterns) -> list[str]:
+    """Benchmark corruption names (PATTERNS, or MIRRORED_PATTERNS), or an error that lists them."""
+    unknown = [p for p in patterns if p not in PATTERNS + MIRRORED_PATTERNS]
+    if unknown:
+        raise PosefixInputError(f"unknown corruption {', '.join(unknown)}; available: {', '.join(PATTERNS)} "
+                                f"(the protocol's) and {', '.join(MIRRORED_PATTERNS)}")
+    return list(patterns)
 
 
 @dataclass
@@ -28,6 +44,10 @@ class Corrupted:
     positions: np.ndarray  # (T, J, 3) float32, NaN where missing, noisy where the pattern adds noise
     mask: np.ndarray  # (T, J) bool, True = observed
     noisy: bool  # whether observed joints carry added noise
+
+
+def _joints(skel, limbs) -> list[int]:
+    return [j for limb in limbs for j in skel.limb(limb)]
 
 
 def _random_joints(shape, p, rng) -> np.ndarray:
@@ -80,7 +100,7 @@ def _estimator(clean, skeleton, rng) -> tuple[np.ndarray, np.ndarray]:
 
 
 def corrupt(positions, pattern: str, rng: np.random.Generator | int, skeleton: str) -> Corrupted:
-    """Apply one named pattern (see ``PATTERNS``) to clean positions (T, J, 3) in mm."""
+    """Apply one named pattern (see ``PATTERNS`` and ``MIRRORED_PATTERNS``) to clean positions (T, J, 3) in mm."""
     clean = check_positions(positions, skeleton, allow_nan=False).astype(np.float64)
     if clean.ndim != 3:
         raise PosefixInputError(f"corrupt takes one sequence (frames, joints, 3), got {clean.shape}")
@@ -91,10 +111,10 @@ def corrupt(positions, pattern: str, rng: np.random.Generator | int, skeleton: s
     noisy_values = clean
     if (match := re.fullmatch(r"random-joints-(0(?:\.\d+)?|1(?:\.0+)?)", pattern)):
         mask = _random_joints(shape, float(match.group(1)), rng)
-    elif pattern == "leg-arm":
-        mask = _limb_dropout(shape, skel.limb("left_arm") + skel.limb("right_leg"), 0.4, rng)
-    elif pattern == "structured-leg":
-        mask = _structured(shape, skel.limb("right_leg"), 10, rng)
+    elif pattern in ("leg-arm", "leg-arm-mirrored"):
+        mask = _limb_dropout(shape, _joints(skel, LIMB_OCCLUSIONS[pattern]), 0.4, rng)
+    elif pattern in ("structured-leg", "structured-leg-mirrored"):
+        mask = _structured(shape, _joints(skel, LIMB_OCCLUSIONS[pattern]), 10, rng)
     elif pattern == "missing-frames":
         mask = _missing_frames(shape, 0.2, rng)
     elif (match := re.fullmatch(r"gauss-(\d+(?:\.\d+)?)", pattern)):
@@ -104,6 +124,6 @@ def corrupt(positions, pattern: str, rng: np.random.Generator | int, skeleton: s
     elif pattern == "estimator":
         noisy_values, mask = _estimator(clean, skel, rng)
     else:
-        raise PosefixInputError(f"unknown corruption {pattern!r}; choose one of {', '.join(PATTERNS)}")
+        raise PosefixInputError(f"unknown corruption {pattern!r}; choose one of {', '.join(PATTERNS + MIRRORED_PATTERNS)}")
     out = np.where(mask[..., None], noisy_values, np.nan).astype(np.float32)
     return Corrupted(positions=out, mask=mask, noisy=noisy_values is not clean)

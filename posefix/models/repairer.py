@@ -14,14 +14,16 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from pydantic import BaseModel, Field, model_validator
+from pydantic import BaseModel, Field, field_validator, model_validator
 
+from posefix import skeletons
 from posefix.baselines import first_guess, interpolation_span
 from posefix.diffusion import NetworkConfig, build_network, make_sampler
 from posefix.errors import PosefixInputError
 from posefix.io.resample import resample
 from posefix.models.conditional import FORMAT_VERSION, ConditionalDenoiser, DiffusionModelConfig
 from posefix.rigid import RigidLengths, enforce_rigid_lengths, guess_on_rigid_lengths, measured_lengths
+from posefix.skeletons import LIMBS
 from posefix.stages import RepairResult, RepairStage
 from posefix.validate import check_confidence, check_fps, check_mask, check_positions
 
@@ -54,12 +56,23 @@ class RepairerConfig(DiffusionModelConfig):
                                        "joints are moved onto those lengths (None: not enforced)")
     rigid_guess: bool = Field(False, description="the first guess of the missing joints is moved onto the rigid lengths too "
                               "(posefix.rigid.guess_on_rigid_lengths), as in training")
+    occluded_limbs: list[str] | None = Field(None, description="the limbs training hid as whole-limb occlusions, on one side "
+                                             "of the body only (posefix.corrupt.LIMB_OCCLUSIONS); a window missing "
+                                             "far more on their mirror images is repaired mirrored (Repairer.mirrored_windows)")
 
     @model_validator(mode="after")
     def _rigid_fits_the_network(self) -> RepairerConfig:
         if self.rigid is not None:
             self.rigid.check_joints(self.network.joints)
         return self
+
+    @field_validator("occluded_limbs")
+    @classmethod
+    def _known_limbs(cls, limbs: list[str] | None) -> list[str] | None:
+        unknown = [limb for limb in limbs or () if limb not in LIMBS]
+        if unknown:
+            raise ValueError(f"unknown limb {', '.join(map(repr, unknown))}; choose from {', '.join(LIMBS)}")
+        return limbs
 
 
 class Repairer(ConditionalDenoiser, RepairStage):
@@ -119,9 +132,34 @@ class Repairer(ConditionalDenoiser, RepairStage):
         scale = np.where(noisy[:, None, None], np.maximum(scale, self._residual_scale[0]), scale)
         return torch.from_numpy(scale.astype(np.float32))[..., None]
 
+    # --- occlusions on the side training never hid ---
+    def mirrored_windows(self, mask: np.ndarray) -> np.ndarray:
+        """(N,) True for the windows of an (N, W, J) mask that are repaired as their mirror image.
+
+        Training hid whole limbs on one side only (``config.occluded_limbs``; mirroring the motion
+        does not move the benchmark's occlusions), so the network repairs an occluded left leg far
+        worse than a right one. A window whose missing joints lie more than twice as much on the
+        mirror images of those limbs as on the limbs themselves is therefore mirrored, repaired and
+        mirrored back. Scattered drop-outs hit both sides alike and are left as they are.
+        """
+        if not self.config.occluded_limbs:
+            return np.zeros(len(mask), dtype=bool)
+        skeleton = skeletons.get(self.skeleton)
+        trained = [j for limb in self.config.occluded_limbs for j in skeleton.limb(limb)]
+        other = skeleton.mirror_permutation()[trained]
+        missing = ~mask
+        return missing[..., other].sum(axis=(1, 2)) > 2 * missing[..., trained].sum(axis=(1, 2))
+
     @torch.inference_mode()
     def _sample_windows(self, values, mask, confidence, noisy, steps, samples, generator) -> np.ndarray:
         """values (N, W, J, 3) with NaN, mask (N, W, J), noisy (N,) -> samples (S, N, W, J, 3) mm."""
+        flip = self.mirrored_windows(mask)
+        if flip.any():
+            skeleton = skeletons.get(self.skeleton)
+            perm = skeleton.mirror_permutation()
+            values, mask, confidence = values.copy(), mask.copy(), confidence.copy()
+            values[flip] = skeleton.mirror(values[flip])
+            mask[flip], confidence[flip] = mask[flip][..., perm], confidence[flip][..., perm]
         guess_np = self.first_guess(values, mask, noisy)
         guess = torch.from_numpy(guess_np).repeat(samples, 1, 1, 1)
         scale = self.residual_scale(mask, confidence).repeat(samples, 1, 1, 1)
@@ -130,8 +168,10 @@ class Repairer(ConditionalDenoiser, RepairStage):
         sampler = make_sampler(self.schedule, steps)
         noise = torch.randn(guess.shape, generator=generator)
         residual = sampler.sample(lambda x, t: self.predict_clean(x, t, guess, mask_t, conf_t), noise, generator)
-        out = guess + scale * residual
-        return out.numpy().reshape((samples,) + values.shape)
+        out = (guess + scale * residual).numpy().reshape((samples,) + values.shape)
+        if flip.any():
+            out[:, flip] = skeleton.mirror(out[:, flip])
+        return out
 
     # --- public API ---
     def repair(

@@ -73,6 +73,12 @@ class Skeleton:
         extra = [(anchor, j) for j, p in enumerate(self.parents) if p < 0 and j != anchor]
         return self.bones() + extra
 
+    def mirror(self, positions: np.ndarray) -> np.ndarray:
+        """Positions (..., J, 3) reflected left to right: sides swapped and x negated (a copy)."""
+        out = np.asarray(positions)[..., self.mirror_permutation(), :].copy()
+        out[..., 0] *= -1
+        return out
+
     def mirror_permutation(self) -> np.ndarray:
         """Index array that swaps left and right joints (use with x negated)."""
         perm = np.arange(self.num_joints)

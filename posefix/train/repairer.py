@@ -22,7 +22,8 @@ from posefix.io.dataset import find_data_root
 from posefix.models.repairer import Normalisation, Repairer, RepairerConfig
 from posefix.rigid import RigidLengths, find_rigid_lengths
 from posefix.train.loop import LoopConfig, distributed, fit, training_device
-from posefix.train.windows import TRAIN_PATTERNS, augment, balanced_weights, check_train_patterns, repair_batch, training_windows
+from posefix.train.windows import (TRAIN_PATTERNS, augment, balanced_weights, check_train_patterns, occluded_limbs, repair_batch,
+                                   training_windows)
 
 
 class TrainConfig(LoopConfig):
@@ -146,7 +147,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
     model = Repairer(RepairerConfig(window=config.window, future_frames=config.future_frames, future_decay=config.future_decay,
                                     edge_decay=config.edge_decay,
                                     network=net_config, normalisation=norm, rigid=rigid, rigid_guess=config.rigid_guess,
-                                    **sampler))
+                                    occluded_limbs=occluded_limbs(config.patterns), **sampler))
     if initial is not None:
         model.network.load_state_dict(initial)
     network = model.network.to(device)

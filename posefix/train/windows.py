@@ -8,7 +8,7 @@ import numpy as np
 
 from posefix import skeletons
 from posefix.baselines import first_guess
-from posefix.corrupt import PATTERNS, corrupt
+from posefix.corrupt import LIMB_OCCLUSIONS, MIRRORED_PATTERNS, PATTERNS, corrupt
 from posefix.errors import PosefixInputError
 from posefix.io.dataset import load_split, windows
 from posefix.models.repairer import NOISY_CONFIDENCE, RIGID_TOLERANCE_MM
@@ -19,6 +19,13 @@ TRAIN_PATTERNS = (
     "random-joints", "random-joints", "leg-arm", "structured-leg", "missing-frames",
     "gauss-25", "gauss-50", "estimator",
 )
+
+
+def occluded_limbs(patterns) -> list[str] | None:
+    """The limbs a training run hides as whole-limb occlusions (None if it draws no such pattern); mirroring
+    the motion before corrupting it leaves them where they are."""
+    limbs = dict.fromkeys(limb for pattern in patterns for limb in LIMB_OCCLUSIONS.get(pattern, ()))
+    return list(limbs) or None
 
 
 def training_windows(root, *, length: int = 50, stride: int = 2, phases=(0.0, 0.2, 0.4, 0.6, 0.8),
@@ -50,10 +57,7 @@ def augment(batch: np.ndarray, rng: np.random.Generator, skeleton: str, mirror: 
     out = batch.copy()
     if mirror:
         flip = rng.random(len(out)) < 0.5
-        perm = skeletons.get(skeleton).mirror_permutation()
-        mirrored = out[flip][:, :, perm]
-        mirrored[..., 0] *= -1
-        out[flip] = mirrored
+        out[flip] = skeletons.get(skeleton).mirror(out[flip])
     if max_rotation_deg > 0:
         angle = np.deg2rad(rng.uniform(-max_rotation_deg, max_rotation_deg, len(out)))
         c, s = np.cos(angle)[:, None, None], np.sin(angle)[:, None, None]
@@ -64,9 +68,9 @@ def augment(batch: np.ndarray, rng: np.random.Generator, skeleton: str, mirror: 
 
 def check_train_patterns(patterns) -> tuple[str, ...]:
     """The patterns a training run may draw from: benchmark names, or ``random-joints`` (a rate drawn per window)."""
-    allowed = set(PATTERNS) | {"random-joints"}
+    allowed = set(PATTERNS) | set(MIRRORED_PATTERNS) | {"random-joints"}
     unknown = [p for p in patterns if p not in allowed]
-    choices = f"choose from random-joints, {', '.join(PATTERNS)} (repeat a name to draw it more often)"
+    choices = f"choose from random-joints, {', '.join(PATTERNS + MIRRORED_PATTERNS)} (repeat a name to draw it more often)"
     if not patterns:
         raise ValueError(f"no training corruption given; {choices}")
     if unknown:
