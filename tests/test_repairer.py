@@ -133,6 +133,10 @@ def test_windows_missing_mostly_the_untrained_side_are_repaired_mirrored(walking
     mask[3][10:20, skeleton.limb("left_leg")] = False  # mostly the mirror image, one trained joint: still mirrored
     mask[3][15, skeleton.limb("right_leg")[0]] = False
     np.testing.assert_array_equal(repairer.mirrored_windows(mask), [True, False, False, True])
+    # A forecasting block's frames are hidden on both sides by construction and do not count.
+    forecasting = Repairer(config.model_copy(update={"window": 65, "future_frames": 15}))
+    hidden_future = np.concatenate([mask, np.zeros((4, 15, 25), dtype=bool)], axis=1)
+    np.testing.assert_array_equal(forecasting.mirrored_windows(hidden_future), [True, False, False, True])
     # The repair of a mirrored window, mirrored back, is the repair of the window on the other side.
     clean = walking.positions[:50]
     flipped = skeleton.mirror(clean)

@@ -57,3 +57,17 @@ def test_cli_predicts_with_tcd_and_refines(tmp_path, walking):
     assert result.extras["forecast"].shape == (25, 25, 3) and result.extras["refined"].shape == (25, 25, 3)
     out = run("plot", tmp_path / "f.npz", "-o", tmp_path / "f.png")
     assert out.returncode == 0 and (tmp_path / "f.png").stat().st_size > 1000
+
+
+def test_tcd_short_block_mirrors_occlusions_of_the_other_side(data_root):
+    import numpy as np
+
+    from posefix.bench.repair import corrupt_windows
+
+    short = TCD.from_pretrained("cmu25").short
+    assert short.config.occluded_limbs == ["left_arm", "right_leg"]
+    past = p1_windows(data_root, task="forecast", quick=True).past
+    for pattern, mirrored in (("leg-arm", False), ("leg-arm-mirrored", True), ("structured-leg-mirrored", True)):
+        _, mask = corrupt_windows(past, pattern, "cmu25", seed=0)
+        block = np.concatenate([mask, np.zeros((len(mask), short.config.future_frames, mask.shape[2]), dtype=bool)], axis=1)
+        assert (short.mirrored_windows(block) == mirrored).all(), pattern

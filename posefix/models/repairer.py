@@ -140,14 +140,15 @@ class Repairer(ConditionalDenoiser, RepairStage):
         does not move the benchmark's occlusions), so the network repairs an occluded left leg far
         worse than a right one. A window whose missing joints lie more than twice as much on the
         mirror images of those limbs as on the limbs themselves is therefore mirrored, repaired and
-        mirrored back. Scattered drop-outs hit both sides alike and are left as they are.
+        mirrored back. Scattered drop-outs hit both sides alike and are left as they are, and so are the
+        frames of a forecasting block (``config.future_frames``), hidden on both sides by construction.
         """
         if not self.config.occluded_limbs:
             return np.zeros(len(mask), dtype=bool)
         skeleton = skeletons.get(self.skeleton)
         trained = [j for limb in self.config.occluded_limbs for j in skeleton.limb(limb)]
         other = skeleton.mirror_permutation()[trained]
-        missing = ~mask
+        missing = ~mask[:, : mask.shape[1] - self.config.future_frames]
         return missing[..., other].sum(axis=(1, 2)) > 2 * missing[..., trained].sum(axis=(1, 2))
 
     @torch.inference_mode()
