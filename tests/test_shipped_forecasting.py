@@ -1,5 +1,6 @@
 """The shipped TCD and Refiner on real P1 test windows (a quick subset), beside the baselines."""
 
+import numpy as np
 import pytest
 
 from posefix.adapters import ConstantVelocity, ZeroVelocity
@@ -60,8 +61,6 @@ def test_cli_predicts_with_tcd_and_refines(tmp_path, walking):
 
 
 def test_tcd_short_block_mirrors_occlusions_of_the_other_side(data_root):
-    import numpy as np
-
     from posefix.bench.repair import corrupt_windows
 
     short = TCD.from_pretrained("cmu25").short

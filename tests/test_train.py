@@ -71,7 +71,7 @@ def test_end_weight_counts_the_last_frames_more_and_halves_per_frame():
 
 def test_rigid_training_guesses_sit_on_the_lengths_except_in_noisy_windows(data_root):
     from posefix.rigid import find_rigid_lengths
-    from posefix.train.windows import occluded_limbs, repair_batch, training_windows
+    from posefix.train.windows import repair_batch, training_windows
 
     windows = training_windows(data_root, stride=50, phases=[0.0])[:64]
     rigid = find_rigid_lengths(windows)

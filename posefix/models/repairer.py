@@ -137,7 +137,7 @@ class Repairer(ConditionalDenoiser, RepairStage):
         """(N,) True for the windows of an (N, W, J) mask that are repaired as their mirror image.
 
         Training hid whole limbs on one side only (``config.occluded_limbs``; mirroring the motion
-        does not move the benchmark's occlusions), so the network repairs an occluded left leg far
+        does not move the benchmark's occlusions), so such a network repairs an occluded left leg far
         worse than a right one. A window whose missing joints lie more than twice as much on the
         mirror images of those limbs as on the limbs themselves is therefore mirrored, repaired and
         mirrored back. Scattered drop-outs hit both sides alike and are left as they are, and so are the
