@@ -46,10 +46,6 @@ class Corrupted:
     noisy: bool  # whether observed joints carry added noise
 
 
-def _joints(skel, limbs) -> list[int]:
-    return [j for limb in limbs for j in skel.limb(limb)]
-
-
 def _random_joints(shape, p, rng) -> np.ndarray:
     return rng.random(shape) >= p
 
@@ -112,9 +108,9 @@ def corrupt(positions, pattern: str, rng: np.random.Generator | int, skeleton: s
     if (match := re.fullmatch(r"random-joints-(0(?:\.\d+)?|1(?:\.0+)?)", pattern)):
         mask = _random_joints(shape, float(match.group(1)), rng)
     elif pattern in ("leg-arm", "leg-arm-mirrored"):
-        mask = _limb_dropout(shape, _joints(skel, LIMB_OCCLUSIONS[pattern]), 0.4, rng)
+        mask = _limb_dropout(shape, skel.limbs(LIMB_OCCLUSIONS[pattern]), 0.4, rng)
     elif pattern in ("structured-leg", "structured-leg-mirrored"):
-        mask = _structured(shape, _joints(skel, LIMB_OCCLUSIONS[pattern]), 10, rng)
+        mask = _structured(shape, skel.limbs(LIMB_OCCLUSIONS[pattern]), 10, rng)
     elif pattern == "missing-frames":
         mask = _missing_frames(shape, 0.2, rng)
     elif (match := re.fullmatch(r"gauss-(\d+(?:\.\d+)?)", pattern)):

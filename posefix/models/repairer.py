@@ -146,7 +146,7 @@ class Repairer(ConditionalDenoiser, RepairStage):
         if not self.config.occluded_limbs:
             return np.zeros(len(mask), dtype=bool)
         skeleton = skeletons.get(self.skeleton)
-        trained = [j for limb in self.config.occluded_limbs for j in skeleton.limb(limb)]
+        trained = skeleton.limbs(self.config.occluded_limbs)
         other = skeleton.mirror_permutation()[trained]
         missing = ~mask[:, : mask.shape[1] - self.config.future_frames]
         return missing[..., other].sum(axis=(1, 2)) > 2 * missing[..., trained].sum(axis=(1, 2))

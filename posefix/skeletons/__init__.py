@@ -61,6 +61,10 @@ class Skeleton:
             raise PosefixInputError(f"unknown limb {limb!r}; choose one of {', '.join(LIMBS)}")
         return [j for j, name in enumerate(self.limb_of_joint) if name == limb]
 
+    def limbs(self, limbs) -> list[int]:
+        """Indices of the joints of several limbs, limb by limb."""
+        return [j for limb in limbs for j in self.limb(limb)]
+
     def bones(self) -> list[tuple[int, int]]:
         """(parent, child) pairs, for drawing and bone-length checks."""
         return [(p, j) for j, p in enumerate(self.parents) if p >= 0]
