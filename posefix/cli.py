@@ -294,6 +294,8 @@ def train_repairer_command(
     network: str = typer.Option("mixer", help="Denoiser design: mixer (joint tokens) or frames (frame tokens, attention)."),
     stride: int = typer.Option(2, help="Frames between training windows."),
     phase: list[float] = typer.Option([0.0, 0.2, 0.4, 0.6, 0.8], help="Resampling phase offsets (augmentation); repeat the option."),
+    speed: list[float] = typer.Option([1.0], help="Playback speeds of the training motion (augmentation: 1.25 plays it "
+                                      "a quarter faster); repeat the option."),
     checkpoint_every: int = typer.Option(500, help="Steps between checkpoints."),
     window: int = typer.Option(50, help="Frames per training window."),
     future_frames: int = typer.Option(0, help="Trailing frames always hidden: a block that forecasts them (TCD's short-term block uses 5)."),
@@ -322,7 +324,7 @@ def train_repairer_command(
 
     config = TrainConfig(data=str(data) if data else None, out=str(out), iterations=iterations, batch_size=batch_size,
                          lr=lr, width=width, depth=depth, seed=seed, device=device, threads=threads, network=network,
-                         stride=stride, phases=phase, checkpoint_every=checkpoint_every, window=window,
+                         stride=stride, phases=phase, speeds=speed, checkpoint_every=checkpoint_every, window=window,
                          future_frames=future_frames, future_decay=future_decay, edge_decay=edge_decay, init=init,
                          balance_actions=balance_actions, warmup=warmup, end_weight=end_weight, rigid_guess=rigid_guess,
                          min_step=min_step, ema=ema, **({"patterns": tuple(pattern)} if pattern else {}))
@@ -438,7 +440,7 @@ def demo(
 
 
 # Config fields whose option is repeated once per item, and so is named in the singular.
-REPEATED_OPTIONS = {"phases": "phase", "patterns": "pattern"}
+REPEATED_OPTIONS = {"phases": "phase", "patterns": "pattern", "speeds": "speed"}
 
 
 def option_name(location) -> str:

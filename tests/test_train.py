@@ -132,6 +132,23 @@ def test_training_draws_only_the_chosen_patterns_and_rejects_unknown_ones(data_r
     assert occluded_limbs(["random-joints", "missing-frames"]) is None
 
 
+def test_speed_augmentation_plays_the_same_motion_faster(data_root):
+    from posefix.train.windows import training_windows
+
+    plain = training_windows(data_root, length=50, stride=50, phases=[0.0])
+    both = training_windows(data_root, length=50, stride=50, phases=[0.0], speeds=[1.0, 2.0])
+    np.testing.assert_array_equal(both[:len(plain)], plain)
+    double = both[len(plain):]
+    assert 0.3 < len(double) / len(plain) < 0.55  # half as many frames: at most about half as many whole windows
+    # Frame k at double speed is frame 2k of the original: the first windows of the first file line up.
+    first = training_windows(data_root, length=100, stride=1000, phases=[0.0])[0]
+    np.testing.assert_allclose(double[0], first[::2], atol=1e-3)
+    with pytest.raises(ValueError, match="speeds"):
+        TrainConfig(speeds=[0.0])
+    with pytest.raises(ValueError, match="speeds"):
+        TrainConfig(speeds=[])
+
+
 def test_fine_tuning_keeps_the_source_scales_when_the_patterns_change(tmp_path, data_root):
     source = train_repairer(TrainConfig(data=str(data_root), out=str(tmp_path / "a"), **TINY), progress=False)
     tuned = train_repairer(TrainConfig(data=str(data_root), out=str(tmp_path / "b"), init=str(source), seed=1,

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.distributed as dist
-from pydantic import Field, NonNegativeFloat, PositiveInt, field_validator
+from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt, field_validator
 
 from posefix.baselines import interpolation_span
 from posefix.diffusion import CosineSchedule, NetworkConfig
@@ -35,6 +35,8 @@ class TrainConfig(LoopConfig):
     heads: int = 4
     window: int = 50
     max_rotation_deg: float = 0.0
+    speeds: list[PositiveFloat] = Field([1.0], min_length=1, description="playback speeds of the training motion (augmentation; "
+                                        "posefix.train.windows.training_windows)")
     future_frames: int = Field(0, description="frames at the end of each window that are always missing (TCD's short-term block)")
     future_decay: float | None = Field(None, description="first guess of the future frames: damped velocity with this decay")
     edge_decay: float | None = Field(None, gt=0, le=1, description="first guess of the gaps at a window's ends: damped "
@@ -121,7 +123,8 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
     torch.manual_seed(config.seed)  # identical initial weights on every rank
     started = time.time()
 
-    windows, actions = training_windows(root, length=config.window, stride=config.stride, phases=config.phases, with_actions=True)
+    windows, actions = training_windows(root, length=config.window, stride=config.stride, phases=config.phases,
+                                        speeds=config.speeds, with_actions=True)
     weights = balanced_weights(actions) if config.balance_actions else None
     rigid = find_rigid_lengths(windows[::7])
     guess_rigid = rigid if config.rigid_guess else None
@@ -176,7 +179,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
             "iterations": config.iterations, "batch_size": config.batch_size * world, "processes": world,
             "wall_time_s": round(elapsed, 1), "machine": f"{platform.machine()}, {torch.get_num_threads()} threads, {device}",
             "seed": config.seed, "initialised_from": config.init, "end_weight": config.end_weight,
-            "min_step": config.min_step, "patterns": list(config.patterns),
+            "min_step": config.min_step, "patterns": list(config.patterns), "speeds": list(config.speeds),
         }})
         model.save_pretrained(out / "final")
     if world > 1:

@@ -29,15 +29,18 @@ def occluded_limbs(patterns) -> list[str] | None:
 
 
 def training_windows(root, *, length: int = 50, stride: int = 2, phases=(0.0, 0.2, 0.4, 0.6, 0.8),
-                     fps: float = 25.0, skeleton: str = "cmu25", with_actions: bool = False):
+                     fps: float = 25.0, skeleton: str = "cmu25", with_actions: bool = False, speeds=(1.0,)):
     """Windows from the train split resampled at several phase offsets: (N, length, J, 3) mm;
-    with ``with_actions``, also each window's action (the file's folder name)."""
+    with ``with_actions``, also each window's action (the file's folder name). Each of ``speeds``
+    plays the motion that much faster (read at ``fps / speed``, used as ``fps``): people do the
+    same movements at other paces, so the velocities a model learns to continue vary more."""
     out, actions = [], []
-    for phase in phases:
-        for name, seq in load_split(root, "train", fps=fps, skeleton=skeleton, phase=phase):
-            if seq.num_frames >= length:
-                out.append(windows([seq], length, stride))
-                actions += [name.split("/")[0]] * len(out[-1])
+    for speed in speeds:
+        for phase in phases:
+            for name, seq in load_split(root, "train", fps=fps / speed, skeleton=skeleton, phase=phase):
+                if seq.num_frames >= length:
+                    out.append(windows([seq], length, stride))
+                    actions += [name.split("/")[0]] * len(out[-1])
     if not out:
         raise PosefixInputError(f"no train sequence is long enough for a window of {length} frames")
     stacked = np.concatenate(out)
