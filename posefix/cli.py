@@ -296,6 +296,8 @@ def train_repairer_command(
     phase: list[float] = typer.Option([0.0, 0.2, 0.4, 0.6, 0.8], help="Resampling phase offsets (augmentation); repeat the option."),
     speed: list[float] = typer.Option([1.0], help="Playback speeds of the training motion (augmentation: 1.25 plays it "
                                       "a quarter faster); repeat the option."),
+    hold_out: Optional[list[str]] = typer.Option(None, help="Leave this train-split file out of training (e.g. "
+                                                 "walking/walking_5), to validate on it later; repeat the option."),
     checkpoint_every: int = typer.Option(500, help="Steps between checkpoints."),
     window: int = typer.Option(50, help="Frames per training window."),
     future_frames: int = typer.Option(0, help="Trailing frames always hidden: a block that forecasts them (TCD's short-term block uses 5)."),
@@ -324,8 +326,8 @@ def train_repairer_command(
 
     config = TrainConfig(data=str(data) if data else None, out=str(out), iterations=iterations, batch_size=batch_size,
                          lr=lr, width=width, depth=depth, seed=seed, device=device, threads=threads, network=network,
-                         stride=stride, phases=phase, speeds=speed, checkpoint_every=checkpoint_every, window=window,
-                         future_frames=future_frames, future_decay=future_decay, edge_decay=edge_decay, init=init,
+                         stride=stride, phases=phase, speeds=speed, held_out=hold_out or [], checkpoint_every=checkpoint_every,
+                         window=window, future_frames=future_frames, future_decay=future_decay, edge_decay=edge_decay, init=init,
                          balance_actions=balance_actions, warmup=warmup, end_weight=end_weight, rigid_guess=rigid_guess,
                          min_step=min_step, ema=ema, **({"patterns": tuple(pattern)} if pattern else {}))
     final = train_repairer(config, resume=resume)
@@ -440,7 +442,7 @@ def demo(
 
 
 # Config fields whose option is repeated once per item, and so is named in the singular.
-REPEATED_OPTIONS = {"phases": "phase", "patterns": "pattern", "speeds": "speed"}
+REPEATED_OPTIONS = {"phases": "phase", "patterns": "pattern", "speeds": "speed", "held_out": "hold_out"}
 
 
 def option_name(location) -> str:

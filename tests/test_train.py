@@ -149,6 +149,21 @@ def test_speed_augmentation_plays_the_same_motion_faster(data_root):
         TrainConfig(speeds=[])
 
 
+def test_held_out_files_are_left_out_of_the_training_windows(data_root):
+    from posefix.errors import PosefixInputError
+    from posefix.io.dataset import load_split, windows
+    from posefix.train.windows import training_windows
+
+    everything = training_windows(data_root, length=50, stride=50, phases=[0.0])
+    kept = training_windows(data_root, length=50, stride=50, phases=[0.0], held_out=["walking/walking_5"])
+    walking_5 = [seq for name, seq in load_split(data_root, "train") if name == "walking/walking_5"]
+    held = windows(walking_5, 50, 50)
+    assert len(held) > 0 and len(kept) == len(everything) - len(held)
+    assert not any(np.array_equal(held[0], w) for w in kept)
+    with pytest.raises(PosefixInputError, match="walking/walking_99"):
+        training_windows(data_root, length=50, stride=50, phases=[0.0], held_out=["walking/walking_99"])
+
+
 def test_fine_tuning_keeps_the_source_scales_when_the_patterns_change(tmp_path, data_root):
     source = train_repairer(TrainConfig(data=str(data_root), out=str(tmp_path / "a"), **TINY), progress=False)
     tuned = train_repairer(TrainConfig(data=str(data_root), out=str(tmp_path / "b"), init=str(source), seed=1,

@@ -44,9 +44,14 @@ def load_split(
     """Every file of ``split`` ("train" or "test") as (action/name, Sequence)."""
     root = Path(root)
     return [
-        (f"{f.parent.name}/{f.stem}", read_expmap(f, fps=fps, skeleton=skeleton, format="cmu", phase=phase))
+        (file_name(f), read_expmap(f, fps=fps, skeleton=skeleton, format="cmu", phase=phase))
         for f in split_files(root, split)
     ]
+
+
+def file_name(path: Path) -> str:
+    """How the splits name a file: its action folder and stem, e.g. ``walking/walking_5``."""
+    return f"{path.parent.name}/{path.stem}"
 
 
 def windows(sequences: list[Sequence], length: int, stride: int) -> np.ndarray:

@@ -37,6 +37,8 @@ class TrainConfig(LoopConfig):
     max_rotation_deg: float = 0.0
     speeds: list[PositiveFloat] = Field([1.0], min_length=1, description="playback speeds of the training motion (augmentation; "
                                         "posefix.train.windows.training_windows)")
+    held_out: list[str] = Field([], description="train-split files left out of training (e.g. walking/walking_5), "
+                                "to validate on motion the model has not fitted")
     future_frames: int = Field(0, description="frames at the end of each window that are always missing (TCD's short-term block)")
     future_decay: float | None = Field(None, description="first guess of the future frames: damped velocity with this decay")
     edge_decay: float | None = Field(None, gt=0, le=1, description="first guess of the gaps at a window's ends: damped "
@@ -124,7 +126,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
     started = time.time()
 
     windows, actions = training_windows(root, length=config.window, stride=config.stride, phases=config.phases,
-                                        speeds=config.speeds, with_actions=True)
+                                        speeds=config.speeds, held_out=config.held_out, with_actions=True)
     weights = balanced_weights(actions) if config.balance_actions else None
     rigid = find_rigid_lengths(windows[::7])
     guess_rigid = rigid if config.rigid_guess else None
@@ -180,6 +182,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
             "wall_time_s": round(elapsed, 1), "machine": f"{platform.machine()}, {torch.get_num_threads()} threads, {device}",
             "seed": config.seed, "initialised_from": config.init, "end_weight": config.end_weight,
             "min_step": config.min_step, "patterns": list(config.patterns), "speeds": list(config.speeds),
+            "held_out": list(config.held_out),
         }})
         model.save_pretrained(out / "final")
     if world > 1:

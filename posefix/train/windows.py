@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -10,7 +11,7 @@ from posefix import skeletons
 from posefix.baselines import first_guess
 from posefix.corrupt import LIMB_OCCLUSIONS, MIRRORED_PATTERNS, PATTERNS, corrupt
 from posefix.errors import PosefixInputError
-from posefix.io.dataset import load_split, windows
+from posefix.io.dataset import file_name, load_split, split_files, windows
 from posefix.models.repairer import NOISY_CONFIDENCE, RIGID_TOLERANCE_MM
 from posefix.rigid import RigidLengths, guess_on_rigid_lengths
 
@@ -29,16 +30,24 @@ def occluded_limbs(patterns) -> list[str] | None:
 
 
 def training_windows(root, *, length: int = 50, stride: int = 2, phases=(0.0, 0.2, 0.4, 0.6, 0.8),
-                     fps: float = 25.0, skeleton: str = "cmu25", with_actions: bool = False, speeds=(1.0,)):
+                     fps: float = 25.0, skeleton: str = "cmu25", with_actions: bool = False, speeds=(1.0,),
+                     held_out=()):
     """Windows from the train split resampled at several phase offsets: (N, length, J, 3) mm;
     with ``with_actions``, also each window's action (the file's folder name). Each of ``speeds``
     plays the motion that much faster (read at ``fps / speed``, used as ``fps``): people do the
-    same movements at other paces, so the velocities a model learns to continue vary more."""
+    same movements at other paces, so the velocities a model learns to continue vary more.
+    Files named in ``held_out`` (e.g. ``walking/walking_5``) are left out, to validate on motion
+    the model has not fitted; a name the train split does not have is refused."""
+    known = {file_name(f) for f in split_files(Path(root), "train")}
+    unknown = sorted(set(held_out) - known)
+    if unknown:
+        raise PosefixInputError(f"held-out file(s) {unknown} are not in the train split; names look like "
+                                f"{sorted(known)[0]!r} (action folder / file name without extension)")
     out, actions = [], []
     for speed in speeds:
         for phase in phases:
             for name, seq in load_split(root, "train", fps=fps / speed, skeleton=skeleton, phase=phase):
-                if seq.num_frames >= length:
+                if seq.num_frames >= length and name not in held_out:
                     out.append(windows([seq], length, stride))
                     actions += [name.split("/")[0]] * len(out[-1])
     if not out:
