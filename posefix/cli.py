@@ -286,7 +286,8 @@ def train_repairer_command(
     batch_size: int = typer.Option(32, help="Windows per step (per process under torchrun)."),
     lr: float = typer.Option(1e-3, help="Peak learning rate (warm-up, then cosine decay)."),
     width: int = typer.Option(256, help="Network width."),
-    depth: int = typer.Option(8, help="Residual layers (each temporal then spatial)."),
+    depth: Optional[int] = typer.Option(None, help="Residual layers (each temporal then spatial); default 8, or with "
+                                        "--init that Repairer's; more than --init's adds layers that start as identity maps."),
     seed: int = typer.Option(0, help="Seed of weights, batches and corruptions."),
     device: str = typer.Option("cpu", help="cpu or cuda."),
     resume: bool = typer.Option(False, "--resume", help="Continue from OUT/checkpoint.safetensors."),
@@ -304,7 +305,8 @@ def train_repairer_command(
     future_decay: Optional[float] = typer.Option(None, help="First guess of those frames: damped velocity with this decay per frame (default: hold the last)."),
     edge_decay: Optional[float] = typer.Option(None, help="First guess of the gaps at a window's ends: continue the motion, "
                                                "damped by this factor per frame (1: constant velocity; default: hold the edge observation)."),
-    init: Optional[str] = typer.Option(None, help="Start from this Repairer (name or folder); its network settings are kept."),
+    init: Optional[str] = typer.Option(None, help="Start from this Repairer (name or folder); its network settings are kept "
+                                       "(but a larger --depth)."),
     balance_actions: bool = typer.Option(False, "--balance-actions", help="Draw windows so that every action of the train split is equally likely."),
     warmup: int = typer.Option(300, help="Warm-up steps of the learning rate."),
     end_weight: float = typer.Option(0.0, help="Extra loss weight on the last frame, halving per frame before it "

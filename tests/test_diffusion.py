@@ -1,3 +1,4 @@
+import pytest
 import torch
 
 from posefix.diffusion import CosineSchedule, DDIMSampler, DDPMSampler, NetworkConfig, build_network, make_sampler, reference_config
@@ -33,3 +34,22 @@ def test_networks_map_inputs_to_velocity_of_the_right_shape():
                    reference_config().model_copy(update={"depth": 1})):
         out = build_network(config)(inputs, t)
         assert out.shape == (2, 50, 25, 3)
+
+
+def test_a_grown_network_starts_out_computing_what_the_shallower_one_did():
+    from posefix.diffusion.networks import grow_depth
+
+    inputs, t = torch.randn(2, 50, 25, 8), torch.tensor([3, 49])
+    for kind in ("mixer", "frames"):
+        shallow = build_network(NetworkConfig(kind=kind, width=32, depth=1, heads=4))
+        for parameter in shallow.parameters():  # trained-looking weights: the zero-initialised layers too
+            torch.nn.init.normal_(parameter, std=0.1)
+        deep = build_network(NetworkConfig(kind=kind, width=32, depth=3, heads=4))
+        grow_depth(deep, shallow.state_dict())
+        assert len(deep.temporal) == 3
+        with torch.no_grad():
+            expected = shallow(inputs, t)
+            assert expected.abs().mean() > 0.01  # not the zero map an untrained network computes
+            torch.testing.assert_close(deep(inputs, t), expected, atol=1e-5, rtol=1e-5)
+        with pytest.raises(ValueError, match="same kind and width"):
+            grow_depth(build_network(NetworkConfig(kind=kind, width=16, depth=3, heads=4)), shallow.state_dict())

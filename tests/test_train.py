@@ -164,6 +164,18 @@ def test_held_out_files_are_left_out_of_the_training_windows(data_root):
         training_windows(data_root, length=50, stride=50, phases=[0.0], held_out=["walking/walking_99"])
 
 
+def test_a_fine_tune_can_add_layers_but_not_remove_them(tmp_path, data_root):
+    source = train_repairer(TrainConfig(data=str(data_root), out=str(tmp_path / "a"), **{**TINY, "depth": 2}), progress=False)
+    grown = train_repairer(TrainConfig(data=str(data_root), out=str(tmp_path / "b"), init=str(source),
+                                       **{**TINY, "depth": 3}), progress=False)
+    assert Repairer.from_pretrained(grown).config.network.depth == 3
+    kept = train_repairer(TrainConfig(data=str(data_root), out=str(tmp_path / "c"), init=str(source),
+                                      **{**TINY, "depth": None}), progress=False)
+    assert Repairer.from_pretrained(kept).config.network.depth == 2  # no --depth: the source's
+    with pytest.raises(ValueError, match="grown from trained weights, not cut"):
+        train_repairer(TrainConfig(data=str(data_root), out=str(tmp_path / "d"), init=str(source), **TINY), progress=False)
+
+
 def test_fine_tuning_keeps_the_source_scales_when_the_patterns_change(tmp_path, data_root):
     source = train_repairer(TrainConfig(data=str(data_root), out=str(tmp_path / "a"), **TINY), progress=False)
     tuned = train_repairer(TrainConfig(data=str(data_root), out=str(tmp_path / "b"), init=str(source), seed=1,

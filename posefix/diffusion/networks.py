@@ -184,6 +184,25 @@ def resize_frames(state: dict[str, torch.Tensor], frames: int) -> dict[str, torc
     return state
 
 
+def grow_depth(network: nn.Module, state: dict[str, torch.Tensor]) -> None:
+    """Load a shallower network's weights into the first layers of ``network`` (same kind and width)
+    and make its extra layers identity maps: each extra residual branch gets a zero output layer, so
+    the deeper network starts out computing what the shallower one did and training only has to
+    find what the extra layers add."""
+    own = network.state_dict()
+    misfits = [key for key, value in state.items() if key not in own or own[key].shape != value.shape]
+    if misfits:
+        raise ValueError(f"the weights do not fit the first layers of this network ({len(misfits)} tensors differ, "
+                         f"e.g. {misfits[0]!r}): grow only a network of the same kind and width")
+    old_depth = 1 + max(int(key.split(".")[1]) for key in state if key.startswith("temporal."))
+    network.load_state_dict({**own, **state})
+    for layers in (network.temporal, network.spatial):
+        for layer in list(layers)[old_depth:]:
+            last = [module for module in layer.branch.modules() if isinstance(module, nn.Linear)][-1]
+            nn.init.zeros_(last.weight)
+            nn.init.zeros_(last.bias)
+
+
 def build_network(config: NetworkConfig) -> nn.Module:
     if config.kind == "mixer":
         return MixerDenoiser(config)

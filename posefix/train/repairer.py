@@ -17,7 +17,7 @@ from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt, field_
 
 from posefix.baselines import interpolation_span
 from posefix.diffusion import CosineSchedule, NetworkConfig
-from posefix.diffusion.networks import resize_frames
+from posefix.diffusion.networks import grow_depth, resize_frames
 from posefix.io.dataset import find_data_root
 from posefix.models.repairer import Normalisation, Repairer, RepairerConfig
 from posefix.rigid import RigidLengths, find_rigid_lengths
@@ -31,7 +31,8 @@ class TrainConfig(LoopConfig):
     iterations: PositiveInt = 12000
     network: str = "mixer"
     width: int = 256
-    depth: int = 8
+    depth: int | None = Field(None, description="residual layers (default 8; with init, the init's depth; more than "
+                              "the init's adds layers that start as identity maps)")
     heads: int = 4
     window: int = 50
     max_rotation_deg: float = 0.0
@@ -131,13 +132,17 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
     rigid = find_rigid_lengths(windows[::7])
     guess_rigid = rigid if config.rigid_guess else None
     net_config = NetworkConfig(kind=config.network, frames=config.window, joints=windows.shape[2], width=config.width,
-                               depth=config.depth, heads=config.heads)
+                               depth=config.depth or 8, heads=config.heads)
     initial, sampler, norm = None, {}, None
     if config.init:
         # Start from trained weights (a Repairer of another window length keeps everything but its frame table),
         # and keep the sampler they were tuned for.
         source = Repairer.from_pretrained(config.init)
-        net_config = source.config.network.model_copy(update={"frames": config.window})
+        source_depth = source.config.network.depth
+        if config.depth is not None and config.depth < source_depth:
+            raise ValueError(f"--depth {config.depth} is less than the {source_depth} layers of {config.init}: "
+                             "a network can be grown from trained weights, not cut")
+        net_config = source.config.network.model_copy(update={"frames": config.window, "depth": config.depth or source_depth})
         initial = source.network.state_dict()
         if net_config.kind == "frames":
             initial = resize_frames(initial, config.window)
@@ -154,7 +159,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
                                     network=net_config, normalisation=norm, rigid=rigid, rigid_guess=config.rigid_guess,
                                     occluded_limbs=occluded_limbs(config.patterns), **sampler))
     if initial is not None:
-        model.network.load_state_dict(initial)
+        grow_depth(model.network, initial)
     network = model.network.to(device)
     model._mean_pose = model._mean_pose.to(device)
     schedule = CosineSchedule(model.config.diffusion_steps, model.config.schedule_offset, model.config.max_beta)
