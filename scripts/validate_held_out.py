@@ -1,0 +1,83 @@
+"""Compare Repairers on train-split files held out of their training, without reading the test split.
+
+    python scripts/validate_held_out.py runs/repairer-a/final runs/repairer-b/final [--file NAME ...]
+
+Windows of 50 observed + 25 future frames (stride 10) from the held-out files are corrupted with
+``--pattern`` (default leg-arm) under ``--seeds`` seeds; each Repairer repairs the observed part with
+its default sampler, and the shipped MLP forecaster (cmu25-mlp) forecasts from the repair. Printed per
+Repairer, as means over the seeds: the MLP's MPJPE at 80 and 160 ms (and how far above its forecast
+from the clean observation), the last-frame error of the missing joints and the r-ADE over the window.
+
+The files default to the first Repairer's ``training.held_out``. A Repairer that trained on any of
+them is marked: its scores there measure fitting, not generalisation.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import torch
+
+from posefix.bench.repair import corrupt_windows
+from posefix.io.dataset import find_data_root, load_split, windows
+from posefix.metrics import joint_errors, mpjpe_at, r_ade
+from posefix.models.forecaster import MLPForecaster
+from posefix.models.repairer import Repairer
+
+OBSERVED, FUTURE, STRIDE = 50, 25, 10
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("models", nargs="+", help="Repairer names or folders")
+    parser.add_argument("--file", action="append", default=None, help="held-out train file (repeat); default: the "
+                        "first model's training.held_out")
+    parser.add_argument("--pattern", default="leg-arm", help="corruption of the observed frames")
+    parser.add_argument("--seeds", type=int, default=3, help="corruption seeds to average over")
+    parser.add_argument("--data", default=None, help="CMU-Mocap folder (default ../shared/data/cmu_mocap)")
+    args = parser.parse_args()
+    torch.set_num_threads(2)
+
+    repairers = {name: Repairer.from_pretrained(name) for name in args.models}
+    files = args.file or repairers[args.models[0]].config.training.get("held_out", [])
+    if not files:
+        parser.error(f"{args.models[0]} held no file out of training; name the files with --file")
+    found = {name: seq for name, seq in load_split(find_data_root(args.data), "train", fps=25.0, skeleton="cmu25")
+             if name in files}
+    if len(found) != len(set(files)):
+        parser.error(f"{sorted(set(files) - set(found))} not in the train split")
+    short = sorted(name for name, seq in found.items() if seq.num_frames < OBSERVED + FUTURE)
+    if len(short) == len(found):
+        parser.error(f"every file is shorter than a window of {OBSERVED + FUTURE} frames; name longer ones")
+    if short:
+        print(f"skipped, shorter than {OBSERVED + FUTURE} frames: {', '.join(short)}")
+    used = [name for name in found if name not in short]
+    clean = windows([found[name] for name in used], OBSERVED + FUTURE, STRIDE)
+    past, future = clean[:, :OBSERVED], clean[:, OBSERVED:]
+    forecaster = MLPForecaster.from_pretrained("cmu25")
+
+    def forecast_errors(observed: np.ndarray) -> dict[int, float]:
+        prediction = forecaster.predict(torch.from_numpy(np.ascontiguousarray(observed, dtype=np.float32)), FUTURE)
+        return mpjpe_at(prediction.numpy(), future, horizons_ms=(80, 160))
+
+    baseline = forecast_errors(past)
+    print(f"{len(used)} files, {len(clean)} windows, {args.pattern} x {args.seeds} seeds; "
+          f"MLP from the clean observation: 80 ms {baseline[80]:.3f}, 160 ms {baseline[160]:.3f} mm")
+    corrupted = [corrupt_windows(past, args.pattern, "cmu25", seed=seed) for seed in range(args.seeds)]
+    for name, repairer in repairers.items():
+        scores = []
+        for observed, mask in corrupted:
+            repaired = repairer.repair(observed, mask, seed=0).positions
+            errors = forecast_errors(repaired)
+            last = joint_errors(repaired[:, -1], past[:, -1])[~mask[:, -1]].mean()
+            scores.append((errors[80], errors[160], last, r_ade(repaired, past, ~mask)))
+        at80, at160, last, window = np.mean(scores, axis=0)
+        seen = sorted(set(used) - set(repairer.config.training.get("held_out", [])))
+        mark = f"  (trained on {len(seen)} of these files)" if seen else ""
+        print(f"{name}: MLP 80 ms {at80:.3f} (+{100 * (at80 / baseline[80] - 1):.2f}%), 160 ms {at160:.3f} "
+              f"(+{100 * (at160 / baseline[160] - 1):.2f}%); last frame {last:.2f}, r-ADE {window:.2f} mm{mark}")
+
+
+if __name__ == "__main__":
+    main()
