@@ -306,7 +306,7 @@ def train_repairer_command(
     edge_decay: Optional[float] = typer.Option(None, help="First guess of the gaps at a window's ends: continue the motion, "
                                                "damped by this factor per frame (1: constant velocity; default: hold the edge observation)."),
     init: Optional[str] = typer.Option(None, help="Start from this Repairer (name or folder); its network settings are kept "
-                                       "(but a larger --depth)."),
+                                       "(a larger --depth grows it)."),
     balance_actions: bool = typer.Option(False, "--balance-actions", help="Draw windows so that every action of the train split is equally likely."),
     warmup: int = typer.Option(300, help="Warm-up steps of the learning rate."),
     end_weight: float = typer.Option(0.0, help="Extra loss weight on the last frame, halving per frame before it "

@@ -53,3 +53,6 @@ def test_a_grown_network_starts_out_computing_what_the_shallower_one_did():
             torch.testing.assert_close(deep(inputs, t), expected, atol=1e-5, rtol=1e-5)
         with pytest.raises(ValueError, match="same kind and width"):
             grow_depth(build_network(NetworkConfig(kind=kind, width=16, depth=3, heads=4)), shallow.state_dict())
+    reference = reference_config().model_copy(update={"depth": 1})
+    with pytest.raises(ValueError, match="only mixer and frames networks can be grown"):
+        grow_depth(build_network(reference.model_copy(update={"depth": 2})), build_network(reference).state_dict())

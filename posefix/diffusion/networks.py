@@ -195,12 +195,14 @@ def grow_depth(network: nn.Module, state: dict[str, torch.Tensor]) -> None:
         raise ValueError(f"the weights do not fit the first layers of this network ({len(misfits)} tensors differ, "
                          f"e.g. {misfits[0]!r}): grow only a network of the same kind and width")
     old_depth = 1 + max(int(key.split(".")[1]) for key in state if key.startswith("temporal."))
+    extra = [layer for layers in (network.temporal, network.spatial) for layer in list(layers)[old_depth:]]
+    if not all(isinstance(layer, _Modulated) for layer in extra):
+        raise ValueError(f"only mixer and frames networks can be grown, not a {type(network).__name__}")
     network.load_state_dict({**own, **state})
-    for layers in (network.temporal, network.spatial):
-        for layer in list(layers)[old_depth:]:
-            last = [module for module in layer.branch.modules() if isinstance(module, nn.Linear)][-1]
-            nn.init.zeros_(last.weight)
-            nn.init.zeros_(last.bias)
+    for layer in extra:
+        last = [module for module in layer.branch.modules() if isinstance(module, nn.Linear)][-1]
+        nn.init.zeros_(last.weight)
+        nn.init.zeros_(last.bias)
 
 
 def build_network(config: NetworkConfig) -> nn.Module:

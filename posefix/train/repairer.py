@@ -18,6 +18,7 @@ from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt, field_
 from posefix.baselines import interpolation_span
 from posefix.diffusion import CosineSchedule, NetworkConfig
 from posefix.diffusion.networks import grow_depth, resize_frames
+from posefix.errors import PosefixInputError
 from posefix.io.dataset import find_data_root
 from posefix.models.repairer import Normalisation, Repairer, RepairerConfig
 from posefix.rigid import RigidLengths, find_rigid_lengths
@@ -125,6 +126,10 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
     root = find_data_root(config.data)
     torch.manual_seed(config.seed)  # identical initial weights on every rank
     started = time.time()
+    source = Repairer.from_pretrained(config.init) if config.init else None
+    if source is not None and config.depth is not None and config.depth < source.config.network.depth:
+        raise PosefixInputError(f"--depth {config.depth} is less than the {source.config.network.depth} layers of "
+                                f"{config.init}: a network can be grown from trained weights, not cut")
 
     windows, actions = training_windows(root, length=config.window, stride=config.stride, phases=config.phases,
                                         speeds=config.speeds, held_out=config.held_out, with_actions=True)
@@ -134,15 +139,11 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
     net_config = NetworkConfig(kind=config.network, frames=config.window, joints=windows.shape[2], width=config.width,
                                depth=config.depth or 8, heads=config.heads)
     initial, sampler, norm = None, {}, None
-    if config.init:
-        # Start from trained weights (a Repairer of another window length keeps everything but its frame table),
-        # and keep the sampler they were tuned for.
-        source = Repairer.from_pretrained(config.init)
-        source_depth = source.config.network.depth
-        if config.depth is not None and config.depth < source_depth:
-            raise ValueError(f"--depth {config.depth} is less than the {source_depth} layers of {config.init}: "
-                             "a network can be grown from trained weights, not cut")
-        net_config = source.config.network.model_copy(update={"frames": config.window, "depth": config.depth or source_depth})
+    if source is not None:
+        # Start from trained weights (a Repairer of another window length keeps everything but its frame table;
+        # a larger depth adds layers that start as identity maps), and keep the sampler they were tuned for.
+        depth = config.depth or source.config.network.depth
+        net_config = source.config.network.model_copy(update={"frames": config.window, "depth": depth})
         initial = source.network.state_dict()
         if net_config.kind == "frames":
             initial = resize_frames(initial, config.window)
