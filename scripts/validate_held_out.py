@@ -6,7 +6,9 @@ Windows of 50 observed + 25 future frames (stride 10) from the held-out files ar
 ``--pattern`` (default leg-arm) under ``--seeds`` seeds; each Repairer repairs the observed part with
 its default sampler, and the shipped MLP forecaster (cmu25-mlp) forecasts from the repair. Printed per
 Repairer, as means over the seeds: the MLP's MPJPE at 80 and 160 ms (and how far above its forecast
-from the clean observation), the last-frame error of the missing joints and the r-ADE over the window.
+from the clean observation), its 80 ms MPJPE when the last two frames are put back exactly (how much of
+the excess the rest of the window causes), the last-frame error of the missing joints and the r-ADE
+over the window.
 
 The files default to the first Repairer's ``training.held_out``. A Repairer that trained on any of
 them is marked: its scores there measure fitting, not generalisation.
@@ -71,12 +73,15 @@ def main() -> None:
             repaired = repairer.repair(observed, mask, seed=0).positions
             errors = forecast_errors(repaired)
             last = joint_errors(repaired[:, -1], past[:, -1])[~mask[:, -1]].mean()
-            scores.append((errors[80], errors[160], last, r_ade(repaired, past, ~mask)))
-        at80, at160, last, window = np.mean(scores, axis=0)
+            # The same forecast with the last two frames exact: what the rest of the window costs.
+            ends_exact = np.concatenate([repaired[:, :-2], past[:, -2:]], axis=1)
+            scores.append((errors[80], errors[160], last, r_ade(repaired, past, ~mask), forecast_errors(ends_exact)[80]))
+        at80, at160, last, window, ends_exact = np.mean(scores, axis=0)
         seen = sorted(set(used) - set(repairer.config.training.get("held_out", [])))
         mark = f"  (trained on {len(seen)} of these files)" if seen else ""
         print(f"{name}: MLP 80 ms {at80:.3f} (+{100 * (at80 / baseline[80] - 1):.2f}%), 160 ms {at160:.3f} "
-              f"(+{100 * (at160 / baseline[160] - 1):.2f}%); last frame {last:.2f}, r-ADE {window:.2f} mm{mark}")
+              f"(+{100 * (at160 / baseline[160] - 1):.2f}%), 80 ms with the last two frames exact {ends_exact:.3f}; "
+              f"last frame {last:.2f}, r-ADE {window:.2f} mm{mark}")
 
 
 if __name__ == "__main__":

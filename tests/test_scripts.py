@@ -19,6 +19,8 @@ def test_held_out_validation_scores_each_repairer_and_marks_one_that_trained_on_
     clean = float(re.search(r"80 ms ([\d.]+), 160 ms", result.stdout).group(1))
     repaired = float(re.search(r"cmu25: MLP 80 ms ([\d.]+)", result.stdout).group(1))
     assert 0 < clean <= repaired < 1.2 * clean  # repairing a leg-arm observation brings the forecast back near clean
+    ends_exact = float(re.search(r"last two frames exact ([\d.]+)", result.stdout).group(1))
+    assert ends_exact < repaired  # the last two frames carry the short-horizon excess
     assert "(trained on 1 of these files)" in result.stdout  # the shipped Repairer saw every train file
     assert "skipped, shorter than 75 frames: walking/walking_5" in result.stdout
 
