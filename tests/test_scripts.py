@@ -13,8 +13,8 @@ def run_script(*args: str) -> subprocess.CompletedProcess:
 
 
 def test_held_out_validation_scores_each_repairer_and_marks_one_that_trained_on_the_files(data_root):
-    result = run_script("validate_held_out.py", "cmu25", "--file", "basketball/basketball_2", "--file", "walking/walking_5", "--seeds", "1",
-                        "--data", str(data_root))
+    result = run_script("validate_held_out.py", "cmu25", "--file", "basketball/basketball_2", "--file", "walking/walking_5",
+                        "--seeds", "1", "--data", str(data_root))
     assert result.returncode == 0, result.stderr[-2000:]
     clean = float(re.search(r"80 ms ([\d.]+), 160 ms", result.stdout).group(1))
     repaired = float(re.search(r"cmu25: MLP 80 ms ([\d.]+)", result.stdout).group(1))
