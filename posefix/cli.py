@@ -311,6 +311,8 @@ def train_repairer_command(
     warmup: int = typer.Option(300, help="Warm-up steps of the learning rate."),
     end_weight: float = typer.Option(0.0, help="Extra loss weight on the last frame, halving per frame before it "
                                      "(the frames a forecaster reads most; 0 weighs every frame alike)."),
+    velocity_weight: float = typer.Option(0.0, help="Loss weight on the error of the last frame's velocity where a joint "
+                                          "is missing in either of the last two frames (a forecaster carries it forward)."),
     rigid_guess: bool = typer.Option(False, "--rigid-guess", help="Move the first guess of the missing joints onto the "
                                      "skeleton's rigid lengths (a long gap at a window's end then starts near the body)."),
     min_step: int = typer.Option(0, help="Train only on diffusion steps from this one to the noisiest (49): a few-step "
@@ -330,8 +332,8 @@ def train_repairer_command(
                          lr=lr, width=width, depth=depth, seed=seed, device=device, threads=threads, network=network,
                          stride=stride, phases=phase, speeds=speed, held_out=hold_out or [], checkpoint_every=checkpoint_every,
                          window=window, future_frames=future_frames, future_decay=future_decay, edge_decay=edge_decay, init=init,
-                         balance_actions=balance_actions, warmup=warmup, end_weight=end_weight, rigid_guess=rigid_guess,
-                         min_step=min_step, ema=ema, **({"patterns": tuple(pattern)} if pattern else {}))
+                         balance_actions=balance_actions, warmup=warmup, end_weight=end_weight, velocity_weight=velocity_weight,
+                         rigid_guess=rigid_guess, min_step=min_step, ema=ema, **({"patterns": tuple(pattern)} if pattern else {}))
     final = train_repairer(config, resume=resume)
     console.print(f"wrote {final}")
 

@@ -112,6 +112,40 @@ def test_min_step_trains_only_on_the_noisiest_steps(data_root):
         assert steps.min() == min_step  # 256 draws reach the lowest step allowed, never below it
 
 
+def test_velocity_weight_adds_the_error_of_the_last_frames_velocity_only(data_root):
+    import torch
+
+    from posefix.train.repairer import loss_on_batch
+    from posefix.train.windows import repair_batch, training_windows
+
+    model = Repairer.from_pretrained("cmu25")
+    batch = repair_batch(training_windows(data_root, stride=50, phases=[0.0])[:64], np.random.default_rng(0), "cmu25",
+                         patterns=("leg-arm",))
+    scale = model.residual_scale(batch.mask, batch.confidence)
+    target = torch.from_numpy(batch.clean - batch.guess) / scale
+
+    def loss(error_mm, velocity_weight):  # a network whose clean estimate is off by error_mm
+        def network(inputs, t):
+            a, s = (v.view(-1, 1, 1, 1) for v in model.schedule.signal_and_noise(t))
+            return (a * inputs[..., :3] - (target + error_mm / scale)) / s
+
+        return float(loss_on_batch(model, network, batch, model.schedule, torch.Generator().manual_seed(0), "cpu",
+                                   min_step=49, velocity_weight=velocity_weight))
+
+    hidden_at_end = torch.from_numpy(~batch.mask[:, -1] & ~batch.mask[:, -2])
+    steady = 2.0 * hidden_at_end[:, None, :, None].expand(target.shape).float()  # 2 mm in every frame: velocity exact
+    assert hidden_at_end.any()
+    assert loss(steady, 1.0) == pytest.approx(loss(steady, 0.0), rel=1e-6)
+    jump = torch.zeros(target.shape)
+    jump[:, -1] = 2.0  # 2 mm in the last frame only, where only the missing joints are repaired
+    either = torch.from_numpy(~(batch.mask[:, -1] & batch.mask[:, -2]))
+    ends = torch.maximum(scale[:, -1, :, 0], scale[:, -2, :, 0])
+    moved = torch.from_numpy(~batch.mask[:, -1])
+    expected = float(((2.0 / ends) ** 2 * moved)[either].mean())
+    assert 0 < expected < float(((2.0 / ends) ** 2)[either].mean())  # exact last-frame joints keep their value
+    assert loss(jump, 0.5) - loss(jump, 0.0) == pytest.approx(0.5 * expected, rel=1e-4)
+
+
 def test_training_draws_only_the_chosen_patterns_and_rejects_unknown_ones(data_root):
     from posefix import skeletons
     from posefix.train.windows import occluded_limbs, repair_batch, training_windows

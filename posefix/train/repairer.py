@@ -51,6 +51,8 @@ class TrainConfig(LoopConfig):
                               "(posefix.rigid.guess_on_rigid_lengths), in training and in the trained model")
     end_weight: NonNegativeFloat = Field(0.0, description="extra loss weight on the last frames (halving per frame back from the "
                               "end): a forecaster reads those most, and they have no later observation to go by")
+    velocity_weight: NonNegativeFloat = Field(0.0, description="loss weight on the error of the last frame's velocity (last minus "
+                                              "second-last frame) where either is missing: a forecaster carries it forward")
     min_step: int = Field(0, ge=0, le=49, description="draw training steps from min_step to the noisiest only: a few-step "
                                      "sampler calls the network first at the noisiest step, where its estimate is decided")
     patterns: tuple[str, ...] = Field(TRAIN_PATTERNS, description="corruptions drawn per window (repeat one to draw it "
@@ -94,15 +96,18 @@ def frame_weights(frames: int, end_weight: float) -> torch.Tensor:
 
 
 def loss_on_batch(model: Repairer, network, batch, schedule: CosineSchedule, generator: torch.Generator, device,
-                  end_weight: float = 0.0, min_step: int = 0) -> torch.Tensor:
+                  end_weight: float = 0.0, min_step: int = 0, velocity_weight: float = 0.0) -> torch.Tensor:
     """x0-space MSE of the correction at a step drawn from ``min_step`` to the noisiest, weighted by clamp(SNR, 1, 5)
     and per frame (``frame_weights``); missing and observed entries are averaged separately so that noisy windows
-    do not drown the occluded ones."""
+    do not drown the occluded ones. ``velocity_weight`` adds the squared error of the last frame's velocity in the repaired
+    sequence (exact observations kept), in units of the larger correction scale of the two frames, over the joints
+    missing in either of them."""
     clean = torch.from_numpy(batch.clean).to(device)
     guess = torch.from_numpy(batch.guess).to(device)
     mask = torch.from_numpy(batch.mask.astype(np.float32)).to(device)
     confidence = torch.from_numpy(batch.confidence).to(device)
-    target = (clean - guess) / model.residual_scale(batch.mask, batch.confidence).to(device)
+    scale = model.residual_scale(batch.mask, batch.confidence).to(device)
+    target = (clean - guess) / scale
     b = len(clean)
     t = torch.randint(min_step, schedule.num_steps, (b,), generator=generator).to(device)
     noise = torch.randn(target.shape, generator=generator).to(device)
@@ -113,8 +118,17 @@ def loss_on_batch(model: Repairer, network, batch, schedule: CosineSchedule, gen
     squared = weight * ((x0 - target) ** 2).mean(dim=-1)  # (B, T, J)
     per_frame = frame_weights(clean.shape[1], end_weight).to(device).view(1, -1, 1)
     missing = (1.0 - mask) * per_frame
-    mask = mask * per_frame
-    return (squared * missing).sum() / missing.sum().clamp(min=1) + (squared * mask).sum() / mask.sum().clamp(min=1)
+    seen = mask * per_frame
+    loss = (squared * missing).sum() / missing.sum().clamp(min=1) + (squared * seen).sum() / seen.sum().clamp(min=1)
+    if velocity_weight:
+        # Exact observations are kept as they are: their error in the repaired sequence is zero.
+        exact = (mask * (confidence >= 1)).unsqueeze(-1)
+        error = (x0 - target) * scale * (1 - exact)  # mm
+        ends = torch.maximum(scale[:, -1], scale[:, -2])  # the missing frame's scale where one of the two is observed
+        velocity = ((error[:, -1] - error[:, -2]) / ends) ** 2  # (B, J, 3)
+        either = 1.0 - mask[:, -1] * mask[:, -2]
+        loss = loss + velocity_weight * (weight[:, 0] * velocity.mean(dim=-1) * either).sum() / either.sum().clamp(min=1)
+    return loss
 
 
 def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool = True) -> Path:
@@ -172,7 +186,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
                              future_frames=config.future_frames, future_decay=config.future_decay,
                              edge_decay=config.edge_decay, rigid=guess_rigid, patterns=config.patterns)
         return loss_on_batch(model, net, batch, schedule, generator, device, end_weight=config.end_weight,
-                             min_step=config.min_step)
+                             min_step=config.min_step, velocity_weight=config.velocity_weight)
 
     out.mkdir(parents=True, exist_ok=True)
     if rank == 0:
@@ -187,6 +201,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
             "iterations": config.iterations, "batch_size": config.batch_size * world, "processes": world,
             "wall_time_s": round(elapsed, 1), "machine": f"{platform.machine()}, {torch.get_num_threads()} threads, {device}",
             "seed": config.seed, "initialised_from": config.init, "end_weight": config.end_weight,
+            "velocity_weight": config.velocity_weight,
             "min_step": config.min_step, "patterns": list(config.patterns), "speeds": list(config.speeds),
             "held_out": list(config.held_out),
         }})
