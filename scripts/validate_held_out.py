@@ -26,6 +26,7 @@ import numpy as np
 import torch
 
 from posefix import skeletons
+from posefix.baselines import interpolation_span
 from posefix.bench.repair import corrupt_windows
 from posefix.io.dataset import find_data_root, load_split, windows
 from posefix.metrics import joint_errors, mpjpe_at, r_ade
@@ -69,14 +70,15 @@ def main() -> None:
     def forecast(observed: np.ndarray, frames: int = FUTURE) -> np.ndarray:
         return forecaster.predict(torch.from_numpy(np.ascontiguousarray(observed, dtype=np.float32)), frames).numpy()
 
-    def forecast_errors(observed: np.ndarray) -> dict[int, float]:
-        return mpjpe_at(forecast(observed), future, horizons_ms=(80, 160))
+    def horizon_errors(prediction: np.ndarray) -> dict[int, float]:
+        return mpjpe_at(prediction, future, horizons_ms=(80, 160))
 
-    baseline = forecast_errors(past)
+    clean_prediction = forecast(past)
+    baseline = horizon_errors(clean_prediction)
     print(f"{len(used)} files, {len(clean)} windows, {args.pattern} x {args.seeds} seeds; "
           f"MLP from the clean observation: 80 ms {baseline[80]:.3f}, 160 ms {baseline[160]:.3f} mm")
     corrupted = [corrupt_windows(past, args.pattern, "cmu25", seed=seed) for seed in range(args.seeds)]
-    clean_80 = joint_errors(forecast(past)[:, 1], future[:, 1])
+    clean_80 = joint_errors(clean_prediction[:, 1], future[:, 1])
     # The clean-input forecaster's error for the last observed frame, k frames ahead of the frames it is given.
     ahead = {k: joint_errors(forecast(np.concatenate([np.repeat(past[:, :1], k, axis=1), past[:, :-k]], axis=1), k)[:, -1],
                              past[:, -1]) for k in range(1, MAX_HIDDEN + 1)} if args.cases else {}
@@ -84,14 +86,15 @@ def main() -> None:
         scores, cases = [], []
         for observed, mask in corrupted:
             repaired = repairer.repair(observed, mask, seed=0).positions
-            errors = forecast_errors(repaired)
+            prediction = forecast(repaired)
+            errors = horizon_errors(prediction)
+            last_frame = joint_errors(repaired[:, -1], past[:, -1])
             if args.cases:
-                cases.append(last_frame_cases(mask, joint_errors(repaired[:, -1], past[:, -1]), ahead,
-                                              joint_errors(forecast(repaired)[:, 1], future[:, 1]) - clean_80))
-            last = joint_errors(repaired[:, -1], past[:, -1])[~mask[:, -1]].mean()
+                cases.append(last_frame_cases(mask, last_frame, ahead, joint_errors(prediction[:, 1], future[:, 1]) - clean_80))
             # The same forecast with the last two frames exact: what the rest of the window costs.
             ends_exact = np.concatenate([repaired[:, :-2], past[:, -2:]], axis=1)
-            scores.append((errors[80], errors[160], last, r_ade(repaired, past, ~mask), forecast_errors(ends_exact)[80]))
+            scores.append((errors[80], errors[160], last_frame[~mask[:, -1]].mean(), r_ade(repaired, past, ~mask),
+                           horizon_errors(forecast(ends_exact))[80]))
         at80, at160, last, window, ends_exact = np.mean(scores, axis=0)
         seen = sorted(set(used) - set(repairer.config.training.get("held_out", [])))
         mark = f"  (trained on {len(seen)} of these files)" if seen else ""
@@ -114,7 +117,7 @@ def last_frame_cases(mask: np.ndarray, error: np.ndarray, ahead: dict[int, np.nd
     for a, b in bones:
         neighbour_seen[:, a] |= mask[:, -1, b]
         neighbour_seen[:, b] |= mask[:, -1, a]
-    hidden = np.cumprod(~mask[:, ::-1], axis=1).sum(axis=1)  # (N, J) frames hidden at the end
+    hidden = interpolation_span(mask)[:, -1] // 2  # (N, J) frames hidden at the end (an edge gap spans twice that)
     rows = []
     for w, j in zip(*np.nonzero(~mask[:, -1])):
         k = min(hidden[w, j], MAX_HIDDEN)
