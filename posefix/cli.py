@@ -338,6 +338,42 @@ def train_repairer_command(
     console.print(f"wrote {final}")
 
 
+@train_app.command("end-correction")
+def train_end_correction_command(
+    repairer: str = typer.Option("cmu25", help="The Repairer to correct (name or folder); an end correction it already "
+                                 "has is replaced."),
+    out: Path = typer.Option(Path("runs/repairer-ends"), help="Folder for the Repairer with its correction."),
+    data: Optional[Path] = typer.Option(None, help="CMU-Mocap folder with train/ (default ../shared/data/cmu_mocap)."),
+    context: int = typer.Option(5, help="Last frames of each window the correction reads."),
+    frames: int = typer.Option(2, help="Last frames of each window whose missing joints it corrects."),
+    ridge: float = typer.Option(10.0, help="Ridge strength (features in units of 50 mm)."),
+    max_gap: int = typer.Option(9, help="Correct only joints hidden for at most this many frames at the end."),
+    pattern: Optional[list[str]] = typer.Option(None, help="Corruption drawn per window (repeat the option, and a name to "
+                                                "draw it more often; random-joints: a rate from 0.05-0.7). Default: "
+                                                "the Repairer's training mix without its noisy patterns."),
+    hold_out: Optional[list[str]] = typer.Option(None, help="Leave this train-split file out (repeat the option); "
+                                                 "default: the files the Repairer held out of its own training."),
+    speed: list[float] = typer.Option([0.8, 1.0, 1.25], help="Playback speeds of the windows; repeat the option."),
+    seed: int = typer.Option(0, help="Seed of the corruptions, mirroring and samples."),
+    threads: Optional[int] = typer.Option(None, help="Torch threads."),
+):
+    """Fit a linear correction of the missing joints at the end of each repaired window (closed form).
+
+    The Repairer repairs corrupted train-split windows (patterns with exact observations, drawn as in its
+    training); a ridge regression on each window's last CONTEXT frames predicts its error at the missing
+    joints of the last FRAMES frames, where a forecaster reads. About 10 minutes on 2 cores.
+    """
+    from posefix.models.end_correction import EndCorrectionConfig
+    from posefix.train.end_correction import FitEndCorrectionConfig, fit_repairer_end_correction
+
+    config = FitEndCorrectionConfig(repairer=repairer, out=str(out), data=str(data) if data else None,
+                                    correction=EndCorrectionConfig(context=context, frames=frames, ridge=ridge,
+                                                                   max_gap=max_gap),
+                                    patterns=pattern, held_out=hold_out, speeds=speed, seed=seed, threads=threads)
+    final = fit_repairer_end_correction(config)
+    console.print(f"wrote {final}")
+
+
 @train_app.command("refiner")
 def train_refiner_command(
     data: Optional[Path] = typer.Option(None, help="CMU-Mocap folder with train/ (default ../shared/data/cmu_mocap)."),

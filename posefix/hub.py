@@ -78,12 +78,18 @@ def _storage_dtype(tensor: torch.Tensor) -> torch.Tensor:
     return tensor.half() if tensor.is_floating_point() else tensor
 
 
+def weight_parts(model) -> dict[str, torch.nn.Module]:
+    """The modules whose tensors a model folder holds, by name prefix ("" for the network)."""
+    return model.weight_parts() if hasattr(model, "weight_parts") else {"": model.network}
+
+
 def save_pretrained(model, path: str | os.PathLike, card: str | None = None) -> Path:
     """Write weights, config (with the weights' sha256) and card into ``path``."""
     path = Path(path)
     path.mkdir(parents=True, exist_ok=True)
     # Half precision halves the shipped file; loading casts back to the network's dtype.
-    state = {k: _storage_dtype(v.detach().contiguous().cpu()) for k, v in model.network.state_dict().items()}
+    state = {prefix + k: _storage_dtype(v.detach().contiguous().cpu())
+             for prefix, module in weight_parts(model).items() for k, v in module.state_dict().items()}
     atomic_write(path / WEIGHTS, lambda tmp: save_file(state, tmp))
     model.config = model.config.model_copy(update={"weights_sha256": sha256_of(path / WEIGHTS)})
     atomic_write(path / CONFIG, lambda tmp: Path(tmp).write_text(model.config.model_dump_json(indent=1) + "\n"))
@@ -130,12 +136,17 @@ def load_pretrained(name_or_path: str | os.PathLike, expected_kind: str, verify:
     except (SafetensorError, OSError, ValueError) as exc:
         raise PosefixWeightsError(f"{weights}: not a readable safetensors file ({exc})") from None
     model = model_class(config)
-    expected = model.network.state_dict()
-    state = {k: v.to(expected[k].dtype) if k in expected else v for k, v in state.items()}
-    try:
-        model.network.load_state_dict(state, strict=True)
-    except RuntimeError as exc:
-        raise PosefixWeightsError(f"{weights}: the tensors do not fit the configured network:\n{exc}") from None
+    parts = weight_parts(model)
+    # Longest prefix first, so that the network's unprefixed names take what no other part claims.
+    owner = {k: next(p for p in sorted(parts, key=len, reverse=True) if k.startswith(p)) for k in state}
+    for prefix, module in parts.items():
+        expected = module.state_dict()
+        own = {k[len(prefix):]: v for k, v in state.items() if owner[k] == prefix}
+        own = {k: v.to(expected[k].dtype) if k in expected else v for k, v in own.items()}
+        try:
+            module.load_state_dict(own, strict=True)
+        except RuntimeError as exc:
+            raise PosefixWeightsError(f"{weights}: the tensors do not fit the configured network:\n{exc}") from None
     model.network.eval()
     return model
 

@@ -33,6 +33,7 @@ def main() -> None:
     parser.add_argument("--speed", type=Path, required=True, help="JSON of `posefix bench --task speed`")
     parser.add_argument("--mirrored", type=Path, help="JSON of `posefix bench --task repair` with the mirrored patterns")
     parser.add_argument("--command", required=True, help="the exact training command(s)")
+    parser.add_argument("--ends-command", default="", help="the exact command that fitted the end correction, if any")
     parser.add_argument("--note", default="", help="anything else about how the weights were made")
     parser.add_argument("--limit", action="append", default=[], help="a known limit (repeat the option)")
     args = parser.parse_args()
@@ -82,6 +83,23 @@ the {' and the '.join(limb.replace('_', ' ') for limb in config.get('occluded_li
 
 {markdown_table(sides, 'method', 'corruption')}
 """
+    ends, fitted = config.get("end_correction"), training.get("end_correction", {})
+    ends_text = ""
+    if ends:
+        error = fitted.get("last_frame_error_mm", {})
+        ends_text = f"""
+## End correction
+
+A forecaster reads the last frames of the observation most, and there the Repairer continues the motion of
+the joints it cannot see. Its errors there are partly predictable: the missing joints of the last
+{ends['frames']} frames of each window with exact observations are moved by a linear function of the window's
+last {ends['context']} frames (every joint, relative to the last frame), fitted in closed form (ridge
+{ends['ridge']:g}) on the Repairer's own repairs of {fitted.get('fitted_on', '?')}; patterns
+{', '.join(dict.fromkeys(fitted.get('patterns', [])))} as in training. Windows with noisy observations keep their
+repair. In-sample, the last-frame error of the missing joints went {error.get('before', '?')} -> {error.get('after', '?')} mm.
+
+- command: `{args.ends_command or '?'}`
+"""
     limits = "\n## Known limits\n\n" + "\n".join(f"- {limit}" for limit in args.limit) + "\n" if args.limit else ""
     card = f"""# {args.folder.name}
 
@@ -121,7 +139,7 @@ paper's network (12 layers, 64 channels, one token per coordinate, DDPM 50 steps
 timed in the same run: {reference_ms / default_ms:.0f}x slower than the default ({default}).
 
 {markdown_table(speed, 'method', 'metric')}
-{mirrored_text}{limits}"""
+{ends_text}{mirrored_text}{limits}"""
     (args.folder / "CARD.md").write_text(card)
     print(f"wrote {args.folder / 'CARD.md'}")
 

@@ -27,7 +27,7 @@ def test_help_reads_like_a_manual():
     repair_help = run("repair", "--help").stdout
     assert "--steps" in repair_help and "--denoise" in repair_help and "uncertainty" in repair_help
     train_help = run("train", "--help").stdout
-    for command in ("repairer", "refiner", "tcd", "forecaster"):
+    for command in ("repairer", "end-correction", "refiner", "tcd", "forecaster"):
         assert command in train_help
     predict_help = run("predict", "--help").stdout
     assert "--refine" in predict_help and "tcd" in predict_help
@@ -71,6 +71,8 @@ def test_convert_corrupt_repair_predict_plot(tmp_path, data_root, clean_file):
         (("plot", "{clean}", "-o", "{tmp}/x.jpg"), ".png"),
         (("train", "repairer", "--end-weight", "-1", "--out", "{tmp}/run"), "--end-weight: Input should be greater"),
         (("train", "refiner", "--iterations", "0", "--out", "{tmp}/run"), "--iterations: Input should be greater"),
+        (("train", "end-correction", "--frames", "0", "--out", "{tmp}/run"), "--frames: Input should be greater"),
+        (("train", "end-correction", "--pattern", "gauss-25", "--out", "{tmp}/run"), "--pattern: Value error, 'gauss-25': not a pattern with exact"),
         (("train", "repairer", "--pattern", "leg", "--out", "{tmp}/run"), "--pattern: Value error, unknown training corruption"),
     ],
 )

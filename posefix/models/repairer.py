@@ -22,6 +22,7 @@ from posefix.diffusion import NetworkConfig, build_network, make_sampler
 from posefix.errors import PosefixInputError
 from posefix.io.resample import resample
 from posefix.models.conditional import FORMAT_VERSION, ConditionalDenoiser, DiffusionModelConfig
+from posefix.models.end_correction import EndCorrection, EndCorrectionConfig
 from posefix.rigid import RigidLengths, enforce_rigid_lengths, guess_on_rigid_lengths, measured_lengths
 from posefix.skeletons import LIMBS
 from posefix.stages import RepairResult, RepairStage
@@ -59,6 +60,9 @@ class RepairerConfig(DiffusionModelConfig):
     occluded_limbs: list[str] | None = Field(None, description="the limbs training hid as whole-limb occlusions, on one side "
                                              "of the body only (posefix.corrupt.LIMB_OCCLUSIONS); a window missing "
                                              "far more on their mirror images is repaired mirrored (Repairer.mirrored_windows)")
+    end_correction: EndCorrectionConfig | None = Field(None, description="a linear correction of the missing joints in "
+                                                       "the last frames of a repair at the model's rate, fitted on the "
+                                                       "model's own repairs (posefix.models.end_correction); None: none")
 
     @model_validator(mode="after")
     def _rigid_fits_the_network(self) -> RepairerConfig:
@@ -94,6 +98,15 @@ class Repairer(ConditionalDenoiser, RepairStage):
         self.network.eval()
         self._setup_diffusion()
         self._residual_scale = np.asarray(config.normalisation.residual_scale_by_span, dtype=np.float32)
+        self.end_correction = (EndCorrection(config.end_correction, config.network.joints)
+                               if config.end_correction is not None else None)
+
+    def weight_parts(self) -> dict[str, torch.nn.Module]:
+        """The modules a model folder stores, by the prefix of their tensors' names (posefix.hub)."""
+        parts = {"": self.network}
+        if self.end_correction is not None:
+            parts["end_correction."] = self.end_correction
+        return parts
 
     # --- loading and saving live in posefix.hub; these are the conventional names ---
     @classmethod
@@ -203,6 +216,8 @@ class Repairer(ConditionalDenoiser, RepairStage):
         lengths either way, since that is the input it learned from. ``skeleton``, when given, must
         be the model's. A sequence seen to be noisy (a confidence below 1, or bones of exact-labelled
         joints that stretch) holds the gaps at its ends instead of continuing their motion.
+        A model with an ``end_correction`` then moves the missing joints of the last frames of each
+        sequence with exact observations at the model's rate (posefix.models.end_correction).
         """
         if skeleton is not None and skeleton != self.skeleton:
             raise PosefixInputError(
@@ -262,6 +277,14 @@ class Repairer(ConditionalDenoiser, RepairStage):
                                               spheres=spheres | stretched[:, None])
             draws = draws + (projected - repaired)[None]  # every sample moves with the mean: the spread is unchanged
             repaired = projected
+        exact_input = ~noisy
+        if (self.end_correction is not None and fps == self.config.fps and exact_input.any()
+                and len(repaired[0]) >= self.end_correction.config.context):
+            # Fitted on exact observations 1/fps apart; a noisy sequence or another rate keeps its repair.
+            frames = self.end_correction.config.frames
+            shift = self.end_correction(repaired[exact_input], observed[exact_input])
+            repaired[exact_input, -frames:] += shift
+            draws[:, exact_input, -frames:] += shift[None]
         spread = np.sqrt(draws.var(axis=0).sum(axis=-1)) if samples > 1 else np.zeros(observed.shape, np.float32)
         spread = np.where(keep[..., 0] >= 1, 0.0, spread)  # joints kept exactly have no spread (not rounding noise)
         result = RepairResult(positions=repaired.astype(np.float32), uncertainty=spread.astype(np.float32), samples=draws.astype(np.float32))
