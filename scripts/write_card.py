@@ -87,6 +87,8 @@ the {' and the '.join(limb.replace('_', ' ') for limb in config.get('occluded_li
     ends_text = ""
     if ends:
         error = fitted.get("last_frame_error_mm", {})
+        drawn = fitted.get("patterns", [])
+        mix = ", ".join(f"{p} {drawn.count(p)} in {len(drawn)}" for p in dict.fromkeys(drawn))
         ends_text = f"""
 ## End correction
 
@@ -94,9 +96,10 @@ A forecaster reads the last frames of the observation most, and there the Repair
 the joints it cannot see. Its errors there are partly predictable: the missing joints of the last
 {ends['frames']} frames of each window with exact observations are moved by a linear function of the window's
 last {ends['context']} frames (every joint, relative to the last frame), fitted in closed form (ridge
-{ends['ridge']:g}) on the Repairer's own repairs of {fitted.get('fitted_on', '?')}; patterns
-{', '.join(dict.fromkeys(fitted.get('patterns', [])))} as in training. Windows with noisy observations keep their
-repair. In-sample, the last-frame error of the missing joints went {error.get('before', '?')} -> {error.get('after', '?')} mm.
+{ends['ridge']:g}) on the Repairer's own repairs of {fitted.get('fitted_on', '?')}; patterns drawn:
+{mix}. Joints hidden more than {ends['max_gap']} frames at the end, sequences with noisy observations and other
+frame rates keep their repair. In-sample, the last-frame error of the missing joints went
+{error.get('before', float('nan')):.2f} -> {error.get('after', float('nan')):.2f} mm.
 
 - command: `{args.ends_command or '?'}`
 """

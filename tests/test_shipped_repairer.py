@@ -79,6 +79,7 @@ def test_an_occluded_left_leg_is_repaired_as_well_as_a_right_one(data_root):
     repairer = Repairer.from_pretrained("cmu25")
     assert repairer.config.occluded_limbs == ["left_arm", "right_leg"]
     unmirrored = Repairer(repairer.config.model_copy(update={"occluded_limbs": None}), repairer.network)
+    unmirrored.end_correction = repairer.end_correction
     windows = p1_windows(data_root, task="repair", quick=True).windows
     _, right = corrupt_windows(windows, "structured-leg", "cmu25", seed=0)
     _, left = corrupt_windows(windows, "structured-leg-mirrored", "cmu25", seed=0)
