@@ -107,5 +107,5 @@ def test_fitting_on_train_windows_writes_a_loadable_corrected_repairer(tmp_path,
     record = model.config.training["end_correction"]
     assert model.config.end_correction.context == 3 and record["held_out"] == ["walking/walking_5"]
     assert record["patterns"] == exact_patterns(Repairer.from_pretrained("cmu25").config.training["patterns"])
-    # In-sample, a least-squares fit can only lower the error it was fitted on.
+    # In-sample, the fit lowers the error it was fitted on.
     assert record["last_frame_error_mm"]["after"] < record["last_frame_error_mm"]["before"]
