@@ -138,7 +138,8 @@ def load_pretrained(name_or_path: str | os.PathLike, expected_kind: str, verify:
     model = model_class(config)
     parts = weight_parts(model)
     # Longest prefix first, so that the network's unprefixed names take what no other part claims.
-    owner = {k: next(p for p in sorted(parts, key=len, reverse=True) if k.startswith(p)) for k in state}
+    prefixes = sorted(parts, key=len, reverse=True)
+    owner = {k: next(p for p in prefixes if k.startswith(p)) for k in state}
     for prefix, module in parts.items():
         expected = module.state_dict()
         own = {k[len(prefix):]: v for k, v in state.items() if owner[k] == prefix}

@@ -8,7 +8,6 @@ Only patterns with exact observations are drawn: a window with noisy observation
 
 from __future__ import annotations
 
-import re
 import time
 from pathlib import Path
 
@@ -16,15 +15,14 @@ import numpy as np
 import torch
 from pydantic import BaseModel, Field, field_validator
 
+from posefix.corrupt import NOISY_PATTERNS
 from posefix.errors import PosefixInputError
 from posefix.io.dataset import find_data_root
+from posefix.metrics import joint_errors
 from posefix.models.end_correction import EndCorrectionConfig, fit_end_correction
 from posefix.models.repairer import Repairer
 from posefix.train.progress import TrainingProgress
-from posefix.train.windows import augment, draw_corruption, training_windows
-
-# The training patterns whose observations are exact (the others add noise to what is seen).
-EXACT_PATTERNS = ("random-joints", "leg-arm", "structured-leg", "missing-frames")
+from posefix.train.windows import TRAIN_PATTERNS, augment, check_train_patterns, draw_corruption, training_windows
 
 
 class FitEndCorrectionConfig(BaseModel):
@@ -45,21 +43,18 @@ class FitEndCorrectionConfig(BaseModel):
     @field_validator("patterns")
     @classmethod
     def _exact_only(cls, patterns: list[str] | None) -> list[str] | None:
-        other = [p for p in patterns or () if not _is_exact(p)]
-        if other:
-            raise ValueError(f"{', '.join(map(repr, other))}: not a pattern with exact observations; choose from "
-                             f"{', '.join(EXACT_PATTERNS)} or random-joints-P (the correction is for exact input only)")
+        if patterns is None:
+            return None
+        noisy = [p for p in check_train_patterns(patterns) if p in NOISY_PATTERNS]
+        if noisy:
+            raise ValueError(f"{', '.join(map(repr, noisy))}: not a pattern with exact observations; leave out "
+                             f"{', '.join(NOISY_PATTERNS)} (the correction is for exact input only)")
         return patterns
 
 
-def _is_exact(pattern: str) -> bool:
-    return pattern in EXACT_PATTERNS or re.fullmatch(r"random-joints-(0(\.\d+)?|1(\.0+)?)", pattern) is not None
-
-
 def exact_patterns(training_patterns) -> list[str]:
-    """The exact-observation patterns of a training mix, with their repeats (random-joints-p counts as random-joints)."""
-    picked = [p for p in training_patterns if _is_exact(p)]
-    return picked or list(EXACT_PATTERNS)
+    """The exact-observation patterns of a training mix, with their repeats."""
+    return [p for p in training_patterns if p not in NOISY_PATTERNS]
 
 
 def repair_for_fit(repairer: Repairer, clean: np.ndarray, patterns, rng: np.random.Generator):
@@ -83,7 +78,7 @@ def fit_repairer_end_correction(config: FitEndCorrectionConfig, *, progress: boo
         raise PosefixInputError(f"{config.repairer} forecasts a block of {base.config.future_frames} frames; "
                                 "an end correction is for Repairers whose windows end at the last observation")
     held_out = config.held_out if config.held_out is not None else base.config.training.get("held_out", [])
-    patterns = config.patterns or exact_patterns(base.config.training.get("patterns", EXACT_PATTERNS))
+    patterns = config.patterns or exact_patterns(base.config.training.get("patterns", TRAIN_PATTERNS))
     rng = np.random.default_rng(config.seed)
     clean = training_windows(find_data_root(config.data), length=base.config.window, stride=config.stride,
                              phases=config.phases, speeds=config.speeds, held_out=held_out)
@@ -92,18 +87,18 @@ def fit_repairer_end_correction(config: FitEndCorrectionConfig, *, progress: boo
     bar = TrainingProgress(len(clean), enabled=progress, unit=" mm")
     repaired, masks = [], []
     for i in range(0, len(clean), config.chunk):
-        mean, mask = repair_for_fit(base, clean[i:i + config.chunk], patterns, rng)
-        repaired.append(mean)
+        repair, mask = repair_for_fit(base, clean[i:i + config.chunk], patterns, rng)
+        repaired.append(repair)
         masks.append(mask)
-        bar.update(len(mean), float(np.linalg.norm(mean[:, -1] - clean[i:i + len(mean), -1], axis=-1)[~mask[:, -1]].mean()))
+        bar.update(len(repair), float(joint_errors(repair[:, -1], clean[i:i + len(repair), -1])[~mask[:, -1]].mean()))
     bar.close()
     repaired, mask = np.concatenate(repaired), np.concatenate(masks)
     correction = fit_end_correction(repaired, clean, mask, config.correction)
     after = repaired.copy()
     after[:, -config.correction.frames:] += correction(repaired, mask)
     missing = ~mask[:, -1]
-    before_mm = float(np.linalg.norm(repaired[:, -1] - clean[:, -1], axis=-1)[missing].mean())
-    after_mm = float(np.linalg.norm(after[:, -1] - clean[:, -1], axis=-1)[missing].mean())
+    before_mm = float(joint_errors(repaired[:, -1], clean[:, -1])[missing].mean())
+    after_mm = float(joint_errors(after[:, -1], clean[:, -1])[missing].mean())
     record = {
         "fitted_on": f"{len(clean)} train-split windows ({base.config.window} frames, stride {config.stride}, phases "
                      f"{config.phases}, speeds {config.speeds}, mirrored), one drawn corruption each",
