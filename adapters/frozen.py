@@ -4,12 +4,13 @@ The shim converts canonical (B, O, J, 3) millimetre tensors to the model's
 flattened layout (feature ``3*j + c``, kept joints in ascending order) and
 units, runs the model in eval mode without gradients on the model's own
 device, and leaves the model's training mode and ``requires_grad`` flags as
-the user had them.
+the user had them. Code that calls ``Tensor.cuda()`` inside its forward (HRI's
+does) runs on the model's own device, a CPU included (``cuda_calls_to``).
 """
 
 from __future__ import annotations
 
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 
 import torch
 
@@ -43,6 +44,37 @@ def frozen(model: torch.nn.Module):
             p.requires_grad_(flag)
 
 
+@contextmanager
+def cuda_calls_to(device: torch.device | str):
+    """Inside the block, ``Tensor.cuda()`` moves a tensor to ``device`` instead of the current GPU.
+
+    Some official forward passes build tensors with a hard-coded ``.cuda()`` (HRI's ``AttModel``
+    makes its DCT matrices so), which fails on a machine without a GPU and lands on the wrong GPU
+    for a model on another one. Running such a forward inside ``cuda_calls_to(model_device(model))``
+    keeps it on the model's device without editing the user's copy of the code; ``Tensor.cuda`` is
+    restored on leaving. The replacement is process-wide while the block runs, so other threads
+    calling ``.cuda()`` meanwhile are mapped too. ``torch.zeros(..., device="cuda")`` and
+    ``Module.cuda()`` are not mapped.
+
+    >>> with cuda_calls_to("cpu"):
+    ...     out = hri_model(src, input_n=50, output_n=10, itera=3)
+    """
+    target = torch.device(device)
+    own = torch.Tensor.__dict__.get("cuda")  # None: inherited from the C base class
+
+    def to_target(self, device=None, non_blocking=False, memory_format=torch.preserve_format):
+        return self.to(target, non_blocking=non_blocking, memory_format=memory_format)
+
+    torch.Tensor.cuda = to_target
+    try:
+        yield
+    finally:
+        if own is None:
+            del torch.Tensor.cuda
+        else:
+            torch.Tensor.cuda = own
+
+
 def model_device(model: torch.nn.Module) -> torch.device:
     parameter = next(model.parameters(), None)
     return parameter.device if parameter is not None else torch.device("cpu")
@@ -54,7 +86,7 @@ class FrozenModuleAdapter:
     name = "frozen-module"
 
     def __init__(self, model: torch.nn.Module, skeleton: str, *, in_features: int | None,
-                 mm_per_unit: float | None = None, fps: float | None = None):
+                 mm_per_unit: float | None = None, fps: float | None = None, map_cuda: bool = True):
         if not isinstance(model, torch.nn.Module):
             raise PosefixInputError(f"{type(self).__name__} wraps a torch.nn.Module, got {type(model).__name__}")
         skel = skeletons.get(skeleton)
@@ -63,6 +95,7 @@ class FrozenModuleAdapter:
         self.skeleton = skeleton
         self.mm_per_unit = float(mm_per_unit or default_unit)
         self.fps = float(fps or default_fps)
+        self.map_cuda = bool(map_cuda)
         expected = 3 * skel.num_joints
         if in_features is not None and in_features != expected:
             raise PosefixInputError(
@@ -70,6 +103,11 @@ class FrozenModuleAdapter:
                 f"{skel.num_joints} joints ({expected} features); pass the skeleton the model was trained on "
                 f"(Human3.6M checkpoints: h36m22, 66 features; CMU: cmu25, 75 features)"
             )
+
+    def call_model(self, *args, **kwargs):
+        """The wrapped model's forward: frozen, and with ``.cuda()`` calls on its device unless ``map_cuda=False``."""
+        with frozen(self.model), (cuda_calls_to(model_device(self.model)) if self.map_cuda else nullcontext()):
+            return self.model(*args, **kwargs)
 
     def to_model(self, observed: torch.Tensor) -> torch.Tensor:
         """(B, T, J, 3) mm -> (B, T, 3J) in the model's units, on the model's device."""

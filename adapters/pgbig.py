@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import torch
 
-from posefix.adapters.frozen import FrozenModuleAdapter, frozen
+from posefix.adapters.frozen import FrozenModuleAdapter
+
+
+def pgbig_forecast(out, input_n: int = 10, output_n: int = 25) -> torch.Tensor:
+    """PGBIG's output (a tuple of 4 stages of (B, input_n + output_n, F), final first) -> its forecast (B, output_n, F)."""
+    final = out[0] if isinstance(out, (tuple, list)) else out
+    return final[:, input_n:input_n + output_n]
 
 
 class PGBIGAdapter(FrozenModuleAdapter):
@@ -20,8 +26,9 @@ class PGBIGAdapter(FrozenModuleAdapter):
     name = "pgbig"
 
     def __init__(self, model: torch.nn.Module, skeleton: str = "h36m22", *, mm_per_unit: float | None = None,
-                 fps: float | None = None):
-        super().__init__(model, skeleton, in_features=getattr(model, "in_features", None), mm_per_unit=mm_per_unit, fps=fps)
+                 fps: float | None = None, map_cuda: bool = True):
+        super().__init__(model, skeleton, in_features=getattr(model, "in_features", None), mm_per_unit=mm_per_unit, fps=fps,
+                         map_cuda=map_cuda)
         options = getattr(model, "opt", None)
         self.input_n = int(getattr(model, "input_n", getattr(options, "input_n", 10)))
         self.output_n = int(getattr(model, "output_n", getattr(options, "output_n", 25)))
@@ -31,12 +38,10 @@ class PGBIGAdapter(FrozenModuleAdapter):
         history = self.to_model(observed[:, -self.input_n:])
         pieces = []
         produced = 0
-        with frozen(self.model):
-            while produced < horizon:
-                out = self.model(history, input_n=self.input_n, output_n=self.output_n)
-                final = out[0] if isinstance(out, (tuple, list)) else out
-                forecast = final[:, self.input_n:self.input_n + self.output_n]
-                pieces.append(forecast)
-                produced += forecast.shape[1]
-                history = torch.cat([history, forecast], dim=1)[:, -self.input_n:]
+        while produced < horizon:
+            out = self.call_model(history, input_n=self.input_n, output_n=self.output_n)
+            forecast = pgbig_forecast(out, self.input_n, self.output_n)
+            pieces.append(forecast)
+            produced += forecast.shape[1]
+            history = torch.cat([history, forecast], dim=1)[:, -self.input_n:]
         return self.from_model(torch.cat(pieces, dim=1)[:, :horizon], observed)

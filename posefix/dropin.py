@@ -1,15 +1,20 @@
 """``posefix.dropin``: the user's model, called exactly as before, but robust to missing joints.
 
->>> robust = posefix.dropin(my_hri_model, kind="hri", pre=Repairer.from_pretrained("cmu25"))
+>>> robust = posefix.dropin(my_hri_model.eval(), kind="hri", pre=Repairer.from_pretrained("cmu25"))
 >>> out = robust(src, output_n=10, input_n=50, itera=3)   # src may carry NaN for missing joints
 """
 
 from __future__ import annotations
 
+from contextlib import nullcontext
+
 import numpy as np
 import torch
 
 from posefix import skeletons
+from posefix.adapters.frozen import cuda_calls_to, literature_units_and_rate, model_device
+from posefix.adapters.hri import hri_forecast, hri_with_forecast
+from posefix.adapters.pgbig import pgbig_forecast
 from posefix.errors import PosefixInputError
 from posefix.stages import RefineStage, RepairStage
 
@@ -21,35 +26,68 @@ class DropIn:
 
     Before the call the observed frames of ``src`` (B, T, F) are repaired by ``pre`` wherever
     they hold NaN; after it, the forecast rows are refined by ``post`` (if given) in place.
+    The model runs as the user left it (call ``.eval()`` first, as the official evaluation
+    scripts do); with ``map_cuda`` its ``.cuda()`` calls land on its own device (a CPU too).
+    ``mm_per_unit`` and ``fps`` default to the data the literature trains such models on
+    (``posefix.adapters.frozen.literature_units_and_rate``: CMU code units at 60 fps, Human3.6M
+    mm at 25 fps); the repair stage is told that rate.
     """
 
     def __init__(self, model: torch.nn.Module, kind: str, *, pre: RepairStage | None = None,
-                 post: RefineStage | None = None, skeleton: str | None = None, mm_per_unit: float = 1.0):
+                 post: RefineStage | None = None, skeleton: str | None = None, mm_per_unit: float | None = None,
+                 fps: float | None = None, map_cuda: bool = True):
         if kind not in ("hri", "pgbig"):
             raise PosefixInputError(f"kind must be 'hri' or 'pgbig', got {kind!r}")
         if pre is None and post is None:
             raise PosefixInputError("dropin needs a pre (repair) or post (refine) stage; otherwise call the model itself")
+        if skeleton is not None:
+            skeletons.get(skeleton)
         self.model, self.kind, self.pre, self.post = model, kind, pre, post
-        self.skeleton = skeleton
-        self.mm_per_unit = mm_per_unit
+        self.skeleton, self.map_cuda = skeleton, bool(map_cuda)
+        self._mm_per_unit, self._fps = mm_per_unit, fps
+        if skeleton is not None:
+            self._check_stages(skeleton)
 
     def __getattr__(self, name):
         # Anything else (eval, parameters, to, ...) is the model's own.
         return getattr(self.model, name)
 
+    def units_and_rate(self, skeleton: str) -> tuple[float, float]:
+        """(mm per model unit, frames per second) the model's inputs are in."""
+        default_unit, default_fps = literature_units_and_rate(skeleton)
+        return float(self._mm_per_unit or default_unit), float(self._fps or default_fps)
+
+    def _check_stages(self, skeleton: str) -> None:
+        _, fps = self.units_and_rate(skeleton)
+        for stage in (self.pre, self.post):
+            if stage is None:
+                continue
+            if stage.skeleton is not None and stage.skeleton != skeleton:
+                raise PosefixInputError(f"{type(stage).__name__} works on {stage.skeleton!r}, the model on {skeleton!r}")
+        if self.post is not None and self.post.fps is not None and abs(self.post.fps - fps) > 1e-6:
+            raise PosefixInputError(
+                f"the refine stage works at {self.post.fps:g} fps but the model's frames are {fps:g} fps apart; "
+                f"pass fps=... if the model runs at another rate, or use a refine stage trained at {fps:g} fps"
+            )
+
     def _skeleton_for(self, features: int) -> str:
         name = self.skeleton or _SKELETON_OF_FEATURES.get(features)
         if name is None or 3 * skeletons.get(name).num_joints != features:
             raise PosefixInputError(f"cannot tell the skeleton of {features} features a frame; pass skeleton=...")
+        if self.skeleton is None:
+            self._check_stages(name)
         return name
+
+    def _to_mm(self, features: torch.Tensor, unit: float) -> np.ndarray:
+        b, t, f = features.shape
+        return features.detach().cpu().numpy().reshape(b, t, f // 3, 3) * unit
 
     def _repair(self, src: torch.Tensor, observed_frames: int) -> torch.Tensor:
         if self.pre is None or not torch.isnan(src).any():
             return src
         b, t, f = src.shape
-        self._skeleton_for(f)
-        head = src[:, :observed_frames].detach().cpu().numpy().reshape(b, observed_frames, f // 3, 3) * self.mm_per_unit
-        repaired = self.pre.repair(head).positions / self.mm_per_unit
+        unit, fps = self.units_and_rate(self._skeleton_for(f))
+        repaired = self.pre.repair(self._to_mm(src[:, :observed_frames], unit), fps=fps).positions / unit
         out = src.clone()
         out[:, :observed_frames] = torch.from_numpy(np.asarray(repaired, np.float32).reshape(b, observed_frames, f)).to(src)
         return out
@@ -61,32 +99,31 @@ class DropIn:
         else:
             input_n = getattr(self.model, "input_n", 10)
         src = self._repair(src, min(input_n, src.shape[1]))
-        out = self.model(src, *args, **kwargs)
+        with cuda_calls_to(model_device(self.model)) if self.map_cuda else nullcontext():
+            out = self.model(src, *args, **kwargs)
         if self.post is not None:
             out = self._refine(src, out, input_n)
         return out
 
     def _refine(self, src, out, input_n):
-        b, _, f = src.shape
-        observed = src[:, :input_n].detach().cpu().numpy().reshape(b, input_n, f // 3, 3) * self.mm_per_unit
+        f = src.shape[2]
+        unit, _ = self.units_and_rate(self._skeleton_for(f))
+        observed = self._to_mm(src[:, :input_n], unit)
         if self.kind == "pgbig":
-            final = out[0]
-            forecast = final[:, input_n:].detach().cpu().numpy().reshape(b, -1, f // 3, 3) * self.mm_per_unit
-            refined = self.post.refine_batch(observed, forecast) / self.mm_per_unit
-            final = final.clone()
-            final[:, input_n:] = torch.from_numpy(np.asarray(refined, np.float32).reshape(b, -1, f)).to(final)
+            output_n = out[0].shape[1] - input_n
+            forecast = self._to_mm(pgbig_forecast(out, input_n, output_n), unit)
+            refined = np.asarray(self.post.refine_batch(observed, forecast) / unit, np.float32)
+            final = out[0].clone()
+            final[:, input_n:] = torch.from_numpy(refined.reshape(final.shape[0], -1, f)).to(final)
             return (final, *out[1:])
         kernel = getattr(self.model, "kernel_size", 10)
-        rows = out[:, kernel:]  # (B, output_n, itera, F)
-        chronological = rows.transpose(1, 2).reshape(b, -1, f).detach().cpu().numpy().reshape(b, -1, f // 3, 3) * self.mm_per_unit
-        refined = np.asarray(self.post.refine_batch(observed, chronological) / self.mm_per_unit, np.float32)
-        refined = torch.from_numpy(refined.reshape(b, rows.shape[2], rows.shape[1], f)).transpose(1, 2).to(out)
-        out = out.clone()
-        out[:, kernel:] = refined
-        return out
+        forecast = self._to_mm(hri_forecast(out, kernel), unit)
+        refined = np.asarray(self.post.refine_batch(observed, forecast) / unit, np.float32)
+        return hri_with_forecast(out, torch.from_numpy(refined.reshape(out.shape[0], -1, f)), kernel)
 
 
 def dropin(model: torch.nn.Module, kind: str, *, pre: RepairStage | None = None, post: RefineStage | None = None,
-           skeleton: str | None = None, mm_per_unit: float = 1.0) -> DropIn:
+           skeleton: str | None = None, mm_per_unit: float | None = None, fps: float | None = None,
+           map_cuda: bool = True) -> DropIn:
     """Wrap ``model`` so an existing evaluation script can call it unchanged on inputs with NaN."""
-    return DropIn(model, kind, pre=pre, post=post, skeleton=skeleton, mm_per_unit=mm_per_unit)
+    return DropIn(model, kind, pre=pre, post=post, skeleton=skeleton, mm_per_unit=mm_per_unit, fps=fps, map_cuda=map_cuda)

@@ -14,7 +14,8 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 import torch
 
-from posefix.validate import check_confidence, check_mask, check_positions
+from posefix.errors import PosefixInputError
+from posefix.validate import check_confidence, check_fps, check_mask, check_positions
 
 
 @dataclass
@@ -37,8 +38,16 @@ class RepairStage(ABC):
     def repair_batch(self, positions: np.ndarray, mask: np.ndarray, confidence: np.ndarray | None = None) -> RepairResult:
         """positions (B, T, J, 3) float32 (NaN where missing), mask (B, T, J) -> complete positions."""
 
-    def repair(self, positions, mask=None, *, confidence=None) -> RepairResult:
-        """Repair (T, J, 3) or (B, T, J, 3) positions; with no mask, NaN marks missing joints."""
+    def repair(self, positions, mask=None, *, confidence=None, fps=None, seed=None) -> RepairResult:
+        """Repair (T, J, 3) or (B, T, J, 3) positions; with no mask, NaN marks missing joints.
+
+        ``fps`` is the input's rate: a stage made for one rate (``fps`` set on the class) refuses
+        another, a stage with ``fps = None`` works at any. ``seed`` fixes a stochastic stage's draws
+        (a deterministic one has none to fix).
+        """
+        if fps is not None and self.fps is not None and abs(check_fps(fps) - float(self.fps)) > 1e-6:
+            raise PosefixInputError(f"{type(self).__name__} works at {self.fps:g} fps, the input is at {fps} fps; "
+                                    "resample it first (posefix.io.resample)")
         values = check_positions(positions, self.skeleton, min_frames=2)
         single = values.ndim == 3
         observed = check_mask(mask, values)

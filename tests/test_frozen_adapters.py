@@ -1,13 +1,23 @@
 import numpy as np
 import pytest
 import torch
-from standins import StandInHRI, StandInPGBIG
 
 import posefix
 from posefix import LinearInterpolation
-from posefix.adapters import HRIAdapter, PGBIGAdapter, load_official_checkpoint
+from posefix.adapters import HRIAdapter, PGBIGAdapter, cuda_calls_to, hri_forecast, load_official_checkpoint
 from posefix.errors import PosefixInputError, PosefixWeightsError
 from posefix.skeletons import CMU_CODE_UNIT_MM
+from posefix.testing import AttModelStandIn, MultiStageModelStandIn, last_plus_frame_number, pgbig_options
+
+NO_GPU = not torch.cuda.is_available()
+
+
+def StandInHRI(in_features=66):
+    return AttModelStandIn(in_features, continuation=last_plus_frame_number)
+
+
+def StandInPGBIG(in_features=66):
+    return MultiStageModelStandIn(pgbig_options(in_features), continuation=last_plus_frame_number)
 
 
 @pytest.fixture
@@ -56,6 +66,35 @@ def test_model_state_is_left_as_the_user_had_it(observed):
     model.bn.weight.requires_grad_(False)
     HRIAdapter(model, "h36m22").predict(observed, 5)
     assert model.training and not model.bn.weight.requires_grad and model.convQ[0].weight.requires_grad
+    assert int(model.bn.num_batches_tracked) == 0  # ran in eval mode: BatchNorm statistics untouched
+
+
+@pytest.mark.parametrize("make", [StandInHRI, StandInPGBIG], ids=["hri", "pgbig"])
+def test_a_batch_of_one_runs_although_batchnorm_fails_on_it_in_training_mode(make):
+    model = make().train()
+    single = torch.randn(1, 50, 66)
+    with pytest.raises(ValueError, match="Expected more than 1 value per channel when training"), cuda_calls_to("cpu"):
+        model(single)  # what the real modules do: the stand-ins must not be kinder
+    adapter = (HRIAdapter if make is StandInHRI else PGBIGAdapter)(model, "h36m22")
+    out = adapter.predict(single.reshape(1, 50, 22, 3), 25)
+    torch.testing.assert_close(out, _expected(single.reshape(1, 50, 22, 3), 25))
+
+
+@pytest.mark.skipif(not NO_GPU, reason="checks what a machine without a GPU does")
+def test_hri_code_that_calls_cuda_in_forward_runs_on_the_models_device(observed):
+    model = StandInHRI().eval()
+    src = observed.reshape(2, 60, 66)[:, -50:]
+    with pytest.raises((AssertionError, RuntimeError), match="CUDA"):
+        model(src)  # the unmodified official forward on a CPU-only machine
+    with pytest.raises((AssertionError, RuntimeError), match="CUDA"):
+        HRIAdapter(model, "h36m22", map_cuda=False).predict(observed, 10)
+    torch.testing.assert_close(HRIAdapter(model, "h36m22").predict(observed, 10), _expected(observed, 10))
+    with cuda_calls_to("cpu"):
+        mapped = model(src, input_n=50, output_n=10, itera=1)
+    torch.testing.assert_close(hri_forecast(mapped), _expected(observed, 10).reshape(2, 10, 66))
+    assert "cuda" not in torch.Tensor.__dict__  # restored on leaving
+    with pytest.raises((AssertionError, RuntimeError), match="CUDA"):
+        torch.ones(1).cuda()
 
 
 def test_feature_count_must_fit_the_skeleton():
@@ -90,14 +129,47 @@ def test_dropin_runs_the_users_evaluation_loop_unchanged_on_missing_joints(obser
         out = net(src, input_n=50, output_n=10, itera=3)
         return out[:, 10:].transpose(1, 2).reshape(src.shape[0], 30, -1)[:, :25]
 
-    model = StandInHRI()
+    model = StandInHRI().eval()  # as the official evaluation scripts leave it
     src = observed.reshape(2, 60, 66)[:, -50:].clone()
     holes = src.clone()
     holes[:, -1, 12:15] = float("nan")
-    assert torch.isnan(evaluate(model.eval(), holes)).any()
+    with cuda_calls_to("cpu"):
+        assert torch.isnan(evaluate(model, holes)).any()
     robust = posefix.dropin(model, kind="hri", pre=LinearInterpolation(), skeleton="h36m22")
     out = evaluate(robust, holes)
     assert torch.isfinite(out).all() and out.shape == (2, 25, 66)
     repaired = holes.clone()
     repaired[:, -1, 12:15] = holes[:, -2, 12:15]  # linear interpolation holds the edge
-    torch.testing.assert_close(out, evaluate(model, repaired))
+    with cuda_calls_to("cpu"):
+        torch.testing.assert_close(out, evaluate(model, repaired))
+
+
+def test_dropin_calls_the_model_in_the_mode_the_user_left_it():
+    robust = posefix.dropin(StandInHRI().train(), kind="hri", pre=LinearInterpolation(), skeleton="h36m22")
+    with pytest.raises(ValueError, match="Expected more than 1 value per channel when training"):
+        robust(torch.randn(1, 50, 66), input_n=50, output_n=10, itera=1)
+
+
+class RecordingRepair(LinearInterpolation):
+    def repair(self, positions, mask=None, *, confidence=None, fps=None, seed=None):
+        self.call = (np.array(positions), fps)
+        return super().repair(positions, mask, confidence=confidence, fps=fps)
+
+
+def test_dropin_tells_the_repair_stage_the_models_units_and_rate():
+    stage = RecordingRepair()
+    src = torch.randn(1, 50, 75) * 300
+    src[0, -1, :3] = float("nan")
+    posefix.dropin(StandInHRI(75).eval(), kind="hri", pre=stage)(src, input_n=50, output_n=10, itera=1)
+    positions, fps = stage.call
+    assert fps == 60.0  # CMU models: the literature's 60 fps, in 0.806 mm code units
+    np.testing.assert_allclose(positions[0, 0], src[0, 0].reshape(25, 3).numpy() * CMU_CODE_UNIT_MM, rtol=1e-5)
+    posefix.dropin(StandInHRI(75).eval(), kind="hri", pre=stage, mm_per_unit=1.0, fps=25)(src, input_n=50, output_n=10, itera=1)
+    assert stage.call[1] == 25.0
+    np.testing.assert_allclose(stage.call[0][0, 0], src[0, 0].reshape(25, 3).numpy(), rtol=1e-6)
+
+
+def test_dropin_refuses_a_refine_stage_at_another_rate():
+    refiner = posefix.Refiner.from_pretrained("cmu25")
+    with pytest.raises(PosefixInputError, match="refine stage works at 25 fps but the model's frames are 60 fps apart"):
+        posefix.dropin(StandInHRI(75).eval(), kind="hri", post=refiner, skeleton="cmu25")
