@@ -17,10 +17,9 @@ import torch
 from pydantic import BaseModel, Field, field_validator, model_validator
 
 from posefix import skeletons
-from posefix.baselines import first_guess, interpolation_span
+from posefix.baselines import first_guess, interpolate_missing, interpolation_span
 from posefix.diffusion import NetworkConfig, build_network, make_sampler
 from posefix.errors import PosefixInputError
-from posefix.io.resample import resample
 from posefix.models.conditional import FORMAT_VERSION, ConditionalDenoiser, DiffusionModelConfig
 from posefix.models.end_correction import EndCorrection, EndCorrectionConfig
 from posefix.rigid import RigidLengths, enforce_rigid_lengths, guess_on_rigid_lengths, measured_lengths
@@ -33,6 +32,8 @@ NOISY_CONFIDENCE = 0.5
 # Rigid lengths seen to vary by more than this (mm, std over frames) mark an observation as noisy;
 # seen joints this far off a fixed-point sphere mean the input is not in the training's body frame.
 RIGID_TOLERANCE_MM = 5.0
+# Windows sampled in one batch: bounds memory whatever the sequence's length.
+WINDOW_CHUNK = 128
 
 
 class Normalisation(BaseModel):
@@ -60,6 +61,14 @@ class RepairerConfig(DiffusionModelConfig):
     occluded_limbs: list[str] | None = Field(None, description="the limbs training hid as whole-limb occlusions, on one side "
                                              "of the body only (posefix.corrupt.LIMB_OCCLUSIONS); a window missing "
                                              "far more on their mirror images is repaired mirrored (Repairer.mirrored_windows)")
+    # The network was trained on motion played at 0.6-1.6 times its speed: input at 1/1.6 to 1/0.6 times
+    # the model's rate looks like such motion frame for frame.
+    min_rate_ratio: float = Field(0.625, gt=0, le=1, description="input slower than this multiple of fps gets frames "
+                                  "interpolated between its own until it is at least fps (Repairer.upsampling)")
+    max_rate_ratio: float = Field(1.667, ge=1, description="input at up to this multiple of fps is repaired at its own "
+                                  "rate, frame for frame; faster input in interleaved phases (Repairer.rate_phases)")
+    min_seen_fraction: float = Field(0.2, ge=0, le=1, description="a window in which fewer of its frames observe anything "
+                                     "takes linear interpolation across the gap instead of the network's repair")
     end_correction: EndCorrectionConfig | None = Field(None, description="a linear correction of the missing joints in "
                                                        "the last frames of a repair at the model's rate, fitted on the "
                                                        "model's own repairs (posefix.models.end_correction); None: none")
@@ -93,7 +102,7 @@ class Repairer(ConditionalDenoiser, RepairStage):
     def __init__(self, config: RepairerConfig, network: torch.nn.Module | None = None):
         self.config = config
         self.skeleton = config.skeleton
-        self.fps = None  # any rate: inputs are resampled to config.fps and back
+        self.fps = None  # any rate (rate_phases)
         self.network = network if network is not None else build_network(config.network)
         self.network.eval()
         self._setup_diffusion()
@@ -144,6 +153,33 @@ class Repairer(ConditionalDenoiser, RepairStage):
         noisy = ((confidence < 1) & mask).any(axis=(-2, -1))
         scale = np.where(noisy[:, None, None], np.maximum(scale, self._residual_scale[0]), scale)
         return torch.from_numpy(scale.astype(np.float32))[..., None]
+
+    # --- frame rates ---
+    def rate_phases(self, fps: float) -> int:
+        """How many interleaved phases a sequence at ``fps`` is repaired in (1: frame for frame).
+
+        The network works on frames, not seconds, and was trained on motion played at several speeds, so
+        input from ``min_rate_ratio`` to ``max_rate_ratio`` times the model's rate is repaired as it is,
+        every observation used exactly (resampling would drop those between the model's frames). Faster
+        input is split into k phases (frames p, p + k, ...) no faster than that, each repaired on its own,
+        its gaps of at most k frames bridged by the other phases' observations (``bridge_short_gaps``).
+        """
+        return max(1, int(np.ceil(fps / (self.config.max_rate_ratio * self.config.fps) - 1e-9)))
+
+    def upsampling(self, fps: float) -> int:
+        """How many times denser a sequence at ``fps`` is made before repair (1: not at all): input slower than
+        ``min_rate_ratio`` times the model's rate gets frames interpolated between its own (``upsample``) until
+        it is at least as fast as the model's; its own frames are then read off the repair."""
+        if fps >= self.config.min_rate_ratio * self.config.fps:
+            return 1
+        return int(np.ceil(self.config.fps / fps - 1e-9))
+
+    def enough_seen(self, mask: np.ndarray, real: np.ndarray | int | None = None) -> np.ndarray:
+        """(N,) True for the windows of an (N, W, J) mask the network repairs: at least ``min_seen_fraction`` of
+        their ``real`` (N,) frames, those not padding, observe some joint. In a window that sees less, the
+        network extrapolates across most of it from one side; linear interpolation across the whole gap does better."""
+        real = mask.shape[1] if real is None else real
+        return mask.any(axis=2).sum(axis=1) >= np.maximum(1, self.config.min_seen_fraction * np.asarray(real))
 
     # --- occlusions on the side training never hid ---
     def mirrored_windows(self, mask: np.ndarray) -> np.ndarray:
@@ -205,8 +241,9 @@ class Repairer(ConditionalDenoiser, RepairStage):
         """Repair (T, J, 3) or (B, T, J, 3) positions in mm (numpy or torch).
 
         Values under a False ``mask`` are ignored and may be NaN; with no mask,
-        NaN marks missing joints. ``fps`` (default: the model's) resamples to the
-        model's rate and back. ``steps`` picks the sampler (the schedule length:
+        NaN marks missing joints. ``fps`` (default: the model's) is the input's rate:
+        up to ``max_rate_ratio`` times the model's it is repaired frame for frame, faster
+        in interleaved phases (``rate_phases``); no observation is dropped. ``steps`` picks the sampler (the schedule length:
         DDPM; fewer: DDIM), ``samples`` how many samples are averaged (the
         uncertainty is their spread). ``denoise`` lets observed joints move;
         a ``confidence`` in [0, 1] per joint blends observation and model.
@@ -250,23 +287,33 @@ class Repairer(ConditionalDenoiser, RepairStage):
             # Joints said to be exact whose bones still stretch are noisy: neither measured nor anchors.
             stretched = stretch > RIGID_TOLERANCE_MM
             noisy = noisy | stretched
-        if fps == self.config.fps and values.shape[1] == self.config.window:
-            # Whole windows at the model's rate: sample them together, in chunks.
+        known = observed
+        phases = self.rate_phases(fps) if self.upsampling(fps) == 1 else 1
+        if phases > 1:
+            # What lies within one phase frame of an observation is known better from it than from the network:
+            # it is bridged, then kept like an observation.
+            bridged = [bridge_short_gaps(values[b], observed[b], trust[b], max_gap=phases, hold_ends=phases - 1)
+                       for b in range(len(values))]
+            values, known, trust = (np.stack(parts) for parts in zip(*bridged))
+            conf = None if conf is None else trust
+        if (phases == 1 and self.upsampling(fps) == 1 and values.shape[1] == self.config.window
+                and self.enough_seen(observed).all()):
+            # Whole windows: sample them together, in chunks.
             draws = np.concatenate([
-                self._sample_windows(values[i:i + 128], observed[i:i + 128], trust[i:i + 128], noisy[i:i + 128],
-                                     steps, samples, generator)
-                for i in range(0, len(values), 128)
+                self._sample_windows(values[i:i + WINDOW_CHUNK], observed[i:i + WINDOW_CHUNK], trust[i:i + WINDOW_CHUNK],
+                                     noisy[i:i + WINDOW_CHUNK], steps, samples, generator)
+                for i in range(0, len(values), WINDOW_CHUNK)
             ], axis=1)
         else:
             draws = np.stack([
-                self._repair_one(values[b], observed[b], trust[b], noisy[b], fps, steps, samples, generator)
+                self._repair_one(values[b], known[b], trust[b], noisy[b], fps, steps, samples, generator)
                 for b in range(len(values))
             ], axis=1)  # (S, B, T, J, 3)
         repaired = draws.mean(axis=0)
-        keep = np.ones_like(observed, dtype=np.float32) if conf is None else conf
+        keep = np.ones_like(known, dtype=np.float32) if conf is None else conf
         if denoise:
             keep = np.zeros_like(keep)
-        keep = (keep * observed)[..., None]
+        keep = (keep * known)[..., None]
         clean_values = np.nan_to_num(values)
         repaired = keep * clean_values + (1 - keep) * repaired
         draws = keep * clean_values + (1 - keep) * draws
@@ -296,50 +343,98 @@ class Repairer(ConditionalDenoiser, RepairStage):
         return self.repair(positions, mask, confidence=confidence)
 
     def _repair_one(self, values, observed, conf, noisy, fps, steps, samples, generator) -> np.ndarray:
-        """One sequence (T, J, 3) at ``fps`` -> samples (S, T, J, 3) at ``fps``."""
-        frames = len(values)
-        if fps != self.config.fps:
-            values_m, observed_m = resample(values, fps, self.config.fps, mask=observed)
-            conf_m = resample(conf[..., None], fps, self.config.fps)[0][..., 0]
-            if len(values_m) < 2 or not observed_m.any():
-                raise PosefixInputError(f"the sequence is too short at {fps} fps to resample to the model's {self.config.fps} fps")
-            draws = self._repair_model_rate(values_m, observed_m, conf_m, noisy, steps, samples, generator)
-            flat = draws.transpose(1, 0, 2, 3).reshape(len(values_m), -1)
-            back, _ = resample(flat, self.config.fps, fps)
-            back = _pad_to(back, frames)
-            return back.reshape(frames, samples, -1, 3).transpose(1, 0, 2, 3)
-        return self._repair_model_rate(values, observed, conf, noisy, steps, samples, generator)
+        """One sequence (T, J, 3) at ``fps`` -> samples (S, T, J, 3), upsampled (``upsampling``) or in interleaved
+        phases (``rate_phases``, their short gaps already bridged)."""
+        up = self.upsampling(fps)
+        if up > 1:
+            dense = self._repair_one(*upsample(values, observed, conf, up), noisy, fps * up, steps, samples, generator)
+            return dense[:, ::up]
+        fallback = interpolate_missing(values, observed).astype(np.float32)
+        phases = self.rate_phases(fps)
+        out = np.empty((samples,) + values.shape, np.float32)
+        for p in range(min(phases, len(values))):
+            out[:, p::phases] = self._repair_frames(values[p::phases], observed[p::phases], conf[p::phases],
+                                                    noisy, fallback[p::phases], steps, samples, generator)
+        return out
 
-    def _repair_model_rate(self, values, observed, conf, noisy, steps, samples, generator) -> np.ndarray:
-        window = self.config.window
-        frames = len(values)
-        if frames <= window:
+    def _repair_frames(self, values, observed, conf, noisy, fallback, steps, samples, generator) -> np.ndarray:
+        """(T, J, 3) frame for frame -> samples (S, T, J, 3): one window padded in front, or windows overlapping
+        by half blended with triangular weights, sampled in chunks so memory does not grow with their number.
+        A window that sees too little (``enough_seen``) takes ``fallback`` (linear interpolation across the gap,
+        from the whole sequence), its samples spread by the correction size expected for a gap that long."""
+        window, frames = self.config.window, len(values)
+        pad = max(0, window - frames)
+        if pad:
             # Short sequences are padded as missing before their first frame.
-            pad = window - frames
-            v = np.concatenate([np.full((pad,) + values.shape[1:], np.nan, np.float32), values])
-            m = np.concatenate([np.zeros((pad, values.shape[1]), bool), observed])
-            c = np.concatenate([np.zeros((pad, values.shape[1]), np.float32), conf])
-            return self._sample_windows(v[None], m[None], c[None], np.array([noisy]), steps, samples, generator)[:, 0, pad:]
-        # Long sequences: windows overlapping by half, blended with triangular weights.
-        hop = window // 2
-        starts = list(range(0, frames - window + 1, hop))
-        if starts[-1] != frames - window:
-            starts.append(frames - window)
-        v = np.stack([values[s:s + window] for s in starts])
-        m = np.stack([observed[s:s + window] for s in starts])
-        c = np.stack([conf[s:s + window] for s in starts])
-        draws = self._sample_windows(v, m, c, np.full(len(starts), noisy), steps, samples, generator)
+            values = np.concatenate([np.full((pad,) + values.shape[1:], np.nan, np.float32), values])
+            observed = np.concatenate([np.zeros((pad, values.shape[1]), bool), observed])
+            conf = np.concatenate([np.zeros((pad, values.shape[1]), np.float32), conf])
+            fallback = np.concatenate([np.repeat(fallback[:1], pad, axis=0), fallback])
+        length = len(values)
+        starts = list(range(0, length - window + 1, window // 2))
+        if starts[-1] != length - window:
+            starts.append(length - window)
         ramp = np.minimum(np.arange(1, window + 1), np.arange(window, 0, -1)).astype(np.float32)
-        total = np.zeros((samples, frames) + values.shape[1:], np.float32)
-        weight = np.zeros(frames, np.float32)
-        for i, s in enumerate(starts):
-            total[:, s:s + window] += draws[:, i] * ramp[None, :, None, None]
-            weight[s:s + window] += ramp
-        return total / weight[None, :, None, None]
+        total = np.zeros((samples, length) + values.shape[1:], np.float32)
+        weight = np.zeros(length, np.float32)
+        for i in range(0, len(starts), WINDOW_CHUNK):
+            chunk = starts[i:i + WINDOW_CHUNK]
+            m = np.stack([observed[s:s + window] for s in chunk])
+            draws = np.empty((samples, len(chunk), window) + values.shape[1:], np.float32)
+            seen = self.enough_seen(m, real=window - np.maximum(pad - np.asarray(chunk), 0))
+            if seen.any():
+                v = np.stack([values[s:s + window] for s, keep in zip(chunk, seen) if keep])
+                c = np.stack([conf[s:s + window] for s, keep in zip(chunk, seen) if keep])
+                draws[:, seen] = self._sample_windows(v, m[seen], c, np.full(len(v), noisy), steps, samples, generator)
+            if not seen.all():
+                draws[:, ~seen] = self._interpolated_windows(np.stack([fallback[s:s + window] for s, keep in zip(chunk, seen)
+                                                                     if not keep]), m[~seen], samples, generator)
+            for j, s in enumerate(chunk):
+                total[:, s:s + window] += draws[:, j] * ramp[None, :, None, None]
+                weight[s:s + window] += ramp
+        return (total / weight[None, :, None, None])[:, pad:]
+
+    def _interpolated_windows(self, fallback, mask, samples, generator) -> np.ndarray:
+        """(N, W, J, 3) interpolated windows -> samples (S, N, W, J, 3) whose mean is the interpolation."""
+        if samples == 1:
+            return fallback[None].copy()
+        scale = self.residual_scale(mask, np.zeros(mask.shape, np.float32)).numpy()
+        noise = torch.randn((samples,) + fallback.shape, generator=generator).numpy()
+        noise -= noise.mean(axis=0, keepdims=True)
+        return (fallback[None] + scale[None] * noise).astype(np.float32)
 
 
-def _pad_to(array: np.ndarray, frames: int) -> np.ndarray:
-    """Trim or edge-pad the time axis to ``frames`` (resampling can lose the last partial frame)."""
-    if len(array) >= frames:
-        return array[:frames]
-    return np.concatenate([array, np.repeat(array[-1:], frames - len(array), axis=0)])
+def upsample(values: np.ndarray, mask: np.ndarray, confidence: np.ndarray, factor: int):
+    """(T, J, 3) -> ((T - 1) * factor + 1, J, 3): frame i lands on frame i * factor, the frames between two
+    observations of a joint interpolate them (marked observed, with the lower confidence), others are missing."""
+    frames = (len(values) - 1) * factor + 1
+    sparse = np.full((frames,) + values.shape[1:], np.nan, np.float32)
+    sparse_mask = np.zeros((frames, mask.shape[1]), bool)
+    sparse_conf = np.zeros((frames, mask.shape[1]), np.float32)
+    sparse[::factor], sparse_mask[::factor], sparse_conf[::factor] = values, mask, confidence
+    return bridge_short_gaps(sparse, sparse_mask, sparse_conf, max_gap=factor)
+
+
+def bridge_short_gaps(values: np.ndarray, mask: np.ndarray, confidence: np.ndarray, max_gap: int, hold_ends: int = 0):
+    """Fill each gap of (T, J) whose observations on both sides are at most ``max_gap`` frames apart by linear
+    interpolation, and each entry of a gap at the sequence's ends at most ``hold_ends`` frames from its one
+    observation by holding it; both are marked observed with the lower confidence of the observations they
+    come from. Returns new (values, mask, confidence)."""
+    frames = len(mask)
+    index = np.arange(frames)[:, None]
+    before = np.maximum.accumulate(np.where(mask, index, -frames), axis=0)
+    after = np.flip(np.minimum.accumulate(np.flip(np.where(mask, index, 2 * frames), axis=0), axis=0), axis=0)
+    has_before, has_after = before >= 0, after < frames
+    inside = ~mask & has_before & has_after & (after - before <= max_gap)
+    ends = ~mask & (has_before ^ has_after) & (np.where(has_before, index - before, after - index) <= hold_ends)
+    if not (inside | ends).any():
+        return values, mask, confidence
+    lo = np.where(has_before, before, after).clip(0, frames - 1)
+    hi = np.where(has_after, after, before).clip(0, frames - 1)
+    w = ((index - lo) / np.maximum(hi - lo, 1)).clip(0, 1)[..., None]
+    joints = np.arange(mask.shape[1])[None, :]
+    filled = (1 - w) * np.nan_to_num(values[lo, joints]) + w * np.nan_to_num(values[hi, joints])
+    bridged = inside | ends
+    values = np.where(bridged[..., None], filled, values).astype(np.float32)
+    confidence = np.where(bridged, np.minimum(confidence[lo, joints], confidence[hi, joints]), confidence).astype(np.float32)
+    return values, mask | bridged, confidence

@@ -1,0 +1,89 @@
+"""The shipped Repairer at any frame rate and length: no observation lost, never far behind linear interpolation.
+
+Real CMU motion from a train-split file read at each rate (cmu25, mm).
+"""
+
+import numpy as np
+import pytest
+
+from posefix.baselines import LinearInterpolation
+from posefix.io import read_expmap
+from posefix.metrics import r_ade
+from posefix.models import Repairer
+
+RATES = [10, 24, 30, 50, 60, 100, 120]
+
+
+@pytest.fixture(scope="module")
+def repairer():
+    return Repairer.from_pretrained("cmu25")
+
+
+@pytest.fixture(scope="module")
+def motion(data_root):
+    path = data_root / "train" / "walking_extra" / "walking_24.txt"
+    return {fps: read_expmap(path, fps=fps, skeleton="cmu25").positions[: int(4 * fps)] for fps in RATES + [25]}
+
+
+def errors(repairer, clean, mask, fps):
+    values = np.where(mask[..., None], clean, np.nan)
+    repaired = repairer.repair(values, mask, fps=fps, seed=0).positions
+    assert repaired.shape == clean.shape and np.isfinite(repaired).all()
+    np.testing.assert_array_equal(repaired[mask], clean[mask])  # observed joints kept exactly
+    linear = LinearInterpolation().repair(values, mask).positions
+    return r_ade(repaired, clean, ~mask), r_ade(linear, clean, ~mask)
+
+
+def every_other_frame(clean):
+    mask = np.ones(clean.shape[:2], bool)
+    mask[::2, 5] = False  # one joint hidden on even frames
+    return mask
+
+
+def alternating_halves(clean):
+    mask = np.ones(clean.shape[:2], bool)
+    mask[::2, :12], mask[1::2, 12:] = False, False
+    return mask
+
+
+def long_block(clean, fps):
+    mask = np.ones(clean.shape[:2], bool)
+    mask[int(fps): int(3 * fps)] = False  # every joint, for 2 s inside the sequence
+    return mask
+
+
+@pytest.mark.parametrize("fps", RATES)
+@pytest.mark.parametrize("pattern", ["every-other-frame", "alternating-halves", "long-block"])
+def test_any_rate_is_never_far_behind_linear_interpolation(repairer, motion, fps, pattern):
+    clean = motion[fps]
+    mask = {"every-other-frame": every_other_frame, "alternating-halves": alternating_halves}.get(
+        pattern, lambda c: long_block(c, fps))(clean)
+    ours, linear = errors(repairer, clean, mask, fps)
+    assert ours <= 1.1 * linear, f"{pattern} at {fps} fps: {ours:.2f} mm against linear {linear:.2f}"
+
+
+def test_a_fully_missing_run_longer_than_a_window_is_repaired(repairer, motion):
+    clean = motion[25]
+    mask = np.ones(clean.shape[:2], bool)
+    mask[20:80] = False  # 60 frames, more than the 50-frame window
+    ours, linear = errors(repairer, clean, mask, 25)
+    assert ours <= 1.1 * linear
+
+
+@pytest.mark.parametrize(("frames", "fps"), [(2, 30), (2, 50), (3, 60), (5, 120), (2, 10), (2, 120)])
+def test_short_complete_sequences_at_any_rate_come_back_unchanged(repairer, motion, frames, fps):
+    clean = motion[fps if fps in motion else 25][:frames]
+    out = repairer.repair(clean, fps=fps, seed=0)
+    np.testing.assert_array_equal(out.positions, clean)
+
+
+@pytest.mark.parametrize(("frames", "fps"), [(2, 30), (3, 60), (5, 120), (4, 10)])
+def test_short_sequences_with_a_missing_joint_at_any_rate(repairer, motion, frames, fps):
+    clean = motion[fps][:frames]
+    mask = np.ones(clean.shape[:2], bool)
+    mask[-1, 7] = False
+    values = np.where(mask[..., None], clean, np.nan)
+    out = repairer.repair(values, fps=fps, seed=0).positions
+    assert np.isfinite(out).all()
+    np.testing.assert_array_equal(out[mask], clean[mask])
+    assert np.linalg.norm(out[-1, 7] - clean[-1, 7]) < 100.0
