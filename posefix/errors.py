@@ -11,3 +11,7 @@ class PosefixInputError(PosefixError, ValueError):
 
 class PosefixWeightsError(PosefixError):
     """A weights file or its configuration cannot be loaded safely."""
+
+
+class PosefixModelError(PosefixError):
+    """A model or stage produced an unusable result (NaN or Inf, a wrong shape) from valid input."""

@@ -11,8 +11,8 @@ import torch
 from posefix.baselines import interpolate_missing
 from posefix.errors import PosefixInputError
 from posefix.sequence import Sequence
-from posefix.stages import Predictor, RefineStage, RepairStage
-from posefix.validate import check_confidence, check_fps, check_mask, check_positions
+from posefix.stages import MaskAwarePredictor, Predictor, RefineStage, RepairStage
+from posefix.validate import check_confidence, check_count, check_fps, check_mask, check_output, check_positions, check_seed
 
 
 @dataclass
@@ -55,13 +55,25 @@ class Pipeline:
         if pre is None and predictor is None:
             raise PosefixInputError("a Pipeline needs at least a repair stage or a predictor")
         self.pre, self.predictor, self.post = pre, predictor, post
-        skeletons = {s.skeleton for s in (pre, predictor, post) if s is not None and getattr(s, "skeleton", None)}
+        stages = [s for s in (pre, predictor, post) if s is not None]
+        skeletons = {s.skeleton for s in stages if getattr(s, "skeleton", None)}
         if len(skeletons) > 1:
             raise PosefixInputError(f"the stages disagree on the skeleton: {', '.join(sorted(skeletons))}")
         self.skeleton = skeletons.pop() if skeletons else None
+        # Every stage sees the same frames: stages made for one rate must agree on it.
+        rates = {type(s).__name__: check_fps(s.fps, f"{type(s).__name__}.fps") for s in stages if s.fps is not None}
+        if len(set(rates.values())) > 1:
+            listed = ", ".join(f"{name} {rate:g} fps" for name, rate in rates.items())
+            raise PosefixInputError(f"the stages disagree on the frame rate ({listed}); use stages made for one rate")
+        self.fps = next(iter(rates.values()), None)
 
-    def __call__(self, positions, mask=None, *, horizon: int = 25, fps: float | None = None, confidence=None) -> PipelineResult:
-        """Run the stages on (T, J, 3) or (B, T, J, 3) mm positions, or a ``Sequence``."""
+    def __call__(self, positions, mask=None, *, horizon: int = 25, fps: float | None = None, confidence=None,
+                 seed: int | None = None) -> PipelineResult:
+        """Run the stages on (T, J, 3) or (B, T, J, 3) mm positions, or a ``Sequence``.
+
+        ``fps`` is the input's rate (default: the stages' own, or the sequence's); every stage is told it.
+        ``seed`` fixes the draws of stochastic stages. The caller's arrays are never changed.
+        """
         if isinstance(positions, Sequence):
             mask = positions.mask if mask is None else mask
             confidence = positions.confidence if confidence is None else confidence
@@ -72,7 +84,11 @@ class Pipeline:
         values = check_positions(positions, self.skeleton, min_frames=2)
         observed = check_mask(mask, values)
         conf = check_confidence(confidence, observed)
-        self._check_rate_and_length(values, fps, horizon)
+        seed = check_seed(seed)
+        rate = self._check_rate(fps)
+        if self.predictor is not None:
+            horizon = check_count(horizon, "horizon")
+            self._check_length(values)
         single = values.ndim == 3
         if single:
             values, observed = values[None], observed[None]
@@ -80,18 +96,17 @@ class Pipeline:
         timings: dict[str, float] = {}
         uncertainty = None
         forecast = refined = None
-        reads_missing = getattr(self.predictor, "reads_missing", False)
         if self.pre is not None:
             start = time.perf_counter()
-            result = self.pre.repair_batch(values, observed, conf)
+            result = self.pre.repair(values, observed, confidence=conf, fps=rate, seed=seed)
             timings["pre"] = time.perf_counter() - start
             repaired, uncertainty = result.positions, result.uncertainty
-        elif reads_missing and not observed.all():
+        elif not observed.all() and isinstance(self.predictor, MaskAwarePredictor) and self.predictor.reads_missing:
             # A predictor that repairs its own observation (TCD) gets the incomplete one with its mask.
             start = time.perf_counter()
-            out = self.predictor.forecast(values, observed, horizon=horizon)
+            out = self.predictor.forecast(values, observed, horizon=horizon, seed=seed)
             timings["predictor"] = time.perf_counter() - start
-            forecast = out.positions
+            forecast = _check_forecast(out.positions, values, horizon, self.predictor)
             # Frames before the ones it read are filled by interpolation.
             repaired = interpolate_missing(values, observed).astype(np.float32)
             last = min(values.shape[1], out.repaired.shape[1])
@@ -106,13 +121,15 @@ class Pipeline:
         if self.predictor is not None:
             if forecast is None:
                 start = time.perf_counter()
-                context = torch.from_numpy(np.ascontiguousarray(repaired[:, -self.predictor.observed_frames:], dtype=np.float32))
+                # The predictor gets its own copy: one that works in place changes nothing of ours or the caller's.
+                context = torch.from_numpy(np.array(repaired[:, -self.predictor.observed_frames:], dtype=np.float32))
                 out = self.predictor.predict(context, horizon)
                 forecast = _check_forecast(out, repaired, horizon, self.predictor)
                 timings["predictor"] = time.perf_counter() - start
             if self.post is not None:
                 start = time.perf_counter()
                 refined = np.asarray(self.post.refine_batch(repaired, forecast), dtype=np.float32)
+                check_output(refined, type(self.post).__name__, forecast.shape)
                 timings["post"] = time.perf_counter() - start
         unbatch = (lambda a: None if a is None else a[0]) if single else (lambda a: a)
         return PipelineResult(
@@ -120,16 +137,19 @@ class Pipeline:
             uncertainty=unbatch(uncertainty), timings=timings,
         )
 
-    def _check_rate_and_length(self, values: np.ndarray, fps: float | None, horizon: int) -> None:
-        if self.predictor is None:
-            return
-        if int(horizon) < 1:
-            raise PosefixInputError(f"horizon must be at least 1 frame, got {horizon}")
-        if fps is not None and abs(check_fps(fps) - float(self.predictor.fps)) > 1e-6:
+    def _check_rate(self, fps) -> float | None:
+        """The input's rate: the one given, else the stages' own; a stage made for another is refused."""
+        if fps is None:
+            return self.fps
+        rate = check_fps(fps)
+        if self.fps is not None and abs(rate - self.fps) > 1e-6:
             raise PosefixInputError(
-                f"the input is at {fps} fps but the predictor expects {self.predictor.fps} fps; "
+                f"the input is at {rate:g} fps but the pipeline's stages expect {self.fps:g} fps; "
                 f"resample it first (posefix.io.resample)"
             )
+        return rate
+
+    def _check_length(self, values: np.ndarray) -> None:
         needed = int(self.predictor.observed_frames)
         if values.shape[-3] < needed:
             raise PosefixInputError(f"the predictor reads the last {needed} observed frames; the input has only {values.shape[-3]}")
@@ -138,8 +158,6 @@ class Pipeline:
 def _check_forecast(out, repaired: np.ndarray, horizon: int, predictor) -> np.ndarray:
     array = out.detach().cpu().numpy() if torch.is_tensor(out) else np.asarray(out)
     expected = (repaired.shape[0], horizon) + repaired.shape[2:]
-    if array.shape != expected:
-        raise PosefixInputError(f"{type(predictor).__name__}.predict returned shape {array.shape}, expected {expected}")
-    if not np.isfinite(array).all():
-        raise PosefixInputError(f"{type(predictor).__name__}.predict returned NaN or Inf")
+    name = f"{type(predictor).__name__}.predict"
+    check_output(array, name, expected)
     return array.astype(np.float32)

@@ -14,10 +14,12 @@ import warnings
 from functools import cached_property
 
 import numpy as np
-from pydantic import BaseModel, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 
 class RigidLengths(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
     pairs: list[tuple[int, int]] = Field(description="joint pairs at a fixed distance in the training data")
     lengths_mm: list[float] = Field(description="that distance for each pair, mm")
     sphere_joints: list[int] = Field(default_factory=list, description="joints at a fixed distance from a fixed point")

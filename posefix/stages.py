@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from posefix.errors import PosefixInputError
-from posefix.validate import check_confidence, check_fps, check_mask, check_positions
+from posefix.validate import check_confidence, check_fps, check_mask, check_output, check_positions, check_seed
 
 
 @dataclass
@@ -28,26 +28,47 @@ class RepairResult:
 
 
 class RepairStage(ABC):
-    """Base of every ``pre`` stage. Subclasses implement ``repair_batch``."""
+    """Base of every ``pre`` stage. Subclasses implement ``repair_batch`` (or override ``repair`` whole).
+
+    Every stage has the same entry, ``repair(positions, mask=None, *, confidence=None, fps=None, seed=None,
+    **options)``, and declares what it can do in class attributes that the Pipeline and the benchmark read:
+    ``denoises`` (``denoise=True`` lets observed joints move), ``reports_uncertainty`` (the result's
+    ``uncertainty``), ``stochastic`` (it draws samples; ``seed`` fixes them) and ``options`` (the keyword
+    options it takes beyond the common ones).
+    """
 
     name: str = "repair"
     skeleton: str | None = None  # None: works on any skeleton
     fps: float | None = None  # None: works at any frame rate
+    denoises: bool = False
+    reports_uncertainty: bool = False
+    stochastic: bool = False
+    options: tuple[str, ...] = ()
 
     @abstractmethod
     def repair_batch(self, positions: np.ndarray, mask: np.ndarray, confidence: np.ndarray | None = None) -> RepairResult:
         """positions (B, T, J, 3) float32 (NaN where missing), mask (B, T, J) -> complete positions."""
 
-    def repair(self, positions, mask=None, *, confidence=None, fps=None, seed=None) -> RepairResult:
+    def check_options(self, options: dict) -> None:
+        unknown = sorted(set(options) - set(self.options))
+        if unknown:
+            takes = f"; it takes {', '.join(self.options)}" if self.options else ""
+            raise PosefixInputError(f"{type(self).__name__} has no option {', '.join(map(repr, unknown))}{takes}")
+
+    def repair(self, positions, mask=None, *, confidence=None, fps=None, seed=None, **options) -> RepairResult:
         """Repair (T, J, 3) or (B, T, J, 3) positions; with no mask, NaN marks missing joints.
 
         ``fps`` is the input's rate: a stage made for one rate (``fps`` set on the class) refuses
         another, a stage with ``fps = None`` works at any. ``seed`` fixes a stochastic stage's draws
         (a deterministic one has none to fix).
         """
-        if fps is not None and self.fps is not None and abs(check_fps(fps) - float(self.fps)) > 1e-6:
-            raise PosefixInputError(f"{type(self).__name__} works at {self.fps:g} fps, the input is at {fps} fps; "
-                                    "resample it first (posefix.io.resample)")
+        self.check_options(options)
+        if fps is not None:
+            rate = check_fps(fps)
+            if self.fps is not None and abs(rate - float(self.fps)) > 1e-6:
+                raise PosefixInputError(f"{type(self).__name__} works at {self.fps:g} fps, the input is at {rate:g} fps; "
+                                        "resample it first (posefix.io.resample)")
+        check_seed(seed)
         values = check_positions(positions, self.skeleton, min_frames=2)
         single = values.ndim == 3
         observed = check_mask(mask, values)
@@ -55,7 +76,10 @@ class RepairStage(ABC):
         if single:
             values, observed = values[None], observed[None]
             conf = None if conf is None else conf[None]
+        if not observed.any(axis=(1, 2)).all():
+            raise PosefixInputError("a sequence has every joint missing in every frame; there is nothing to repair from")
         result = self.repair_batch(values, observed, conf)
+        check_output(result.positions, type(self).__name__, values.shape)
         if single:
             result = RepairResult(
                 positions=result.positions[0],
@@ -87,4 +111,20 @@ class Predictor(Protocol):
 
     def predict(self, observed: torch.Tensor, horizon: int) -> torch.Tensor:
         """(B, O, J, 3) mm, complete, O >= observed_frames -> (B, horizon, J, 3) mm."""
+        ...
+
+
+@runtime_checkable
+class MaskAwarePredictor(Predictor, Protocol):
+    """A predictor that reads incomplete observations itself (TCD): with ``reads_missing`` True, a Pipeline
+    without a repair stage hands it the observation and its mask instead of refusing missing joints.
+
+    ``forecast(positions (B, T, J, 3) with NaN, mask (B, T, J), horizon=H, seed=None)`` returns an object with
+    ``positions`` (B, H, J, 3), the forecast, and ``repaired`` (B, F, J, 3), the last F observed frames as the
+    predictor completed them.
+    """
+
+    reads_missing: bool
+
+    def forecast(self, positions, mask=None, *, horizon: int, seed: int | None = None):
         ...

@@ -5,7 +5,7 @@ import torch
 from posefix import Pipeline
 from posefix.adapters import CallablePredictor, ConstantVelocity, ZeroVelocity
 from posefix.baselines import LinearInterpolation
-from posefix.errors import PosefixInputError
+from posefix.errors import PosefixInputError, PosefixModelError
 from posefix.stages import RefineStage, RepairResult, RepairStage
 
 
@@ -89,12 +89,12 @@ def test_bad_construction_and_call_arguments(observed):
     pipe = Pipeline(pre=LinearInterpolation(), predictor=CallablePredictor(lambda o, h: o, skeleton="cmu25", observed_frames=60))
     with pytest.raises(PosefixInputError, match="last 60 observed frames"):
         pipe(observed, horizon=5)
-    with pytest.raises(PosefixInputError, match="expects 25.0 fps"):
+    with pytest.raises(PosefixInputError, match="stages expect 25 fps"):
         Pipeline(predictor=ZeroVelocity("cmu25"))(observed, horizon=5, fps=50)
     with pytest.raises(PosefixInputError, match="mask must have shape"):
         Pipeline(pre=LinearInterpolation(), predictor=ZeroVelocity("cmu25"))(observed, np.ones((50, 24), bool))
     wrong = CallablePredictor(lambda o, h: o[:, :2], skeleton="cmu25", observed_frames=5)
-    with pytest.raises(PosefixInputError, match="returned shape"):
+    with pytest.raises(PosefixModelError, match="returned shape"):
         Pipeline(predictor=wrong)(observed, horizon=5)
 
 

@@ -72,7 +72,7 @@ def test_bad_input(untrained, walking):
         untrained.repair(np.full((50, 25, 3), np.nan))
     with pytest.raises(PosefixInputError, match="22 joints but skeleton 'cmu25'"):
         untrained.repair(walking.positions[:, :22])
-    with pytest.raises(PosefixInputError, match="steps must be between 1 and 50"):
+    with pytest.raises(PosefixInputError, match="steps must be at least 1"):
         untrained.repair(walking.positions, steps=0)
     with pytest.raises(PosefixInputError, match="at least 2"):
         untrained.repair(walking.positions[:1])

@@ -101,8 +101,7 @@ def run_forecast_bench(
         if tcd is not None:
             run_tcd(pattern, "tcd (reads the corrupted input)", observed, mask, 0.0)
         for repair_name, repair in repairs.items():
-            seeded = {"seed": seed} if getattr(repair, "supports_denoise", False) else {}  # the Repairer samples
-            result, seconds = _timed(repair.repair, observed, mask, **seeded)
+            result, seconds = _timed(repair.repair, observed, mask, fps=windows.fps, seed=seed)
             predict_all(pattern, f"{repair_name} + ", result.positions, seconds, refine=repair_name == REFINED_WITH)
             if tcd is not None and repair_name == REFINED_WITH:
                 run_tcd(pattern, f"{repair_name} + tcd", result.positions, None, seconds)

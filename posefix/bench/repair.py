@@ -58,14 +58,13 @@ def run_repair_bench(
             records.append(Record("input (no repair)", pattern, "observed error", _mean_error(np.nan_to_num(observed), clean, mask), seconds=0.0, **common))
         for name, method in methods.items():
             runs = [(name, False)]
-            if noisy and getattr(method, "supports_denoise", False):
+            if noisy and method.denoises:
                 runs.append((f"{name} (denoise)", True))
             for label, denoise in runs:
+                options = {key: value for key, value in (("samples", samples), ("steps", steps), ("denoise", denoise))
+                           if key in method.options}
                 start = time.perf_counter()
-                if hasattr(method, "supports_denoise"):
-                    result = method.repair(observed, mask, samples=samples, steps=steps, seed=seed, denoise=denoise)
-                else:
-                    result = method.repair(observed, mask)
+                result = method.repair(observed, mask, fps=windows.fps, seed=seed, **options)
                 seconds = time.perf_counter() - start
                 records.append(Record(label, pattern, "r-ADE", _mean_error(result.positions, clean, missing), seconds=seconds, **common))
                 records.append(Record(label, pattern, "r-ADE last frame", _mean_error(result.positions, clean, last_missing),

@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 
 import torch
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 from torch import nn
 
 IN_CHANNELS = 8  # x_t (3) + guess (3) + mask (1) + confidence (1)
@@ -26,13 +26,15 @@ STEP_DIM = 128  # size of the diffusion-step embedding that modulates every laye
 
 
 class NetworkConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
     kind: str = Field("mixer", description="'mixer' (shipped) or 'reference' (the paper's network)")
-    frames: int = 50
-    joints: int = 25
-    width: int = 256
-    depth: int = 8
-    heads: int = 8  # reference only
-    expansion: int = 2
+    frames: int = Field(50, ge=1)
+    joints: int = Field(25, ge=1)
+    width: int = Field(256, ge=1)
+    depth: int = Field(8, ge=1)
+    heads: int = Field(8, ge=1)  # reference only
+    expansion: int = Field(2, ge=1)
 
 
 def step_embedding(t: torch.Tensor, dim: int) -> torch.Tensor:

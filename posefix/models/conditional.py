@@ -9,7 +9,7 @@ confidence, and predicts v; the clean estimate is ``a * x_t - s * v``.
 from __future__ import annotations
 
 import torch
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 
 from posefix.diffusion import CosineSchedule
 
@@ -17,14 +17,16 @@ FORMAT_VERSION = 1
 
 
 class DiffusionModelConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")  # a misspelt setting is an error, not a silent default
+
     format_version: int = FORMAT_VERSION
     skeleton: str = "cmu25"
-    fps: float = 25.0
-    diffusion_steps: int = 50
+    fps: float = Field(25.0, gt=0)
+    diffusion_steps: int = Field(50, ge=1)
     schedule_offset: float = 0.008
     max_beta: float = 0.5
-    default_steps: int = 5
-    default_samples: int = 5
+    default_steps: int = Field(5, ge=1)
+    default_samples: int = Field(5, ge=1)
     weights_sha256: str | None = None
     training: dict = Field(default_factory=dict, description="how the weights were made")
 

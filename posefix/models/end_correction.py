@@ -13,13 +13,15 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 
 # Features are positions relative to the last frame in units of this (mm); the ridge strength refers to it.
 FEATURE_SCALE_MM = 50.0
 
 
 class EndCorrectionConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
     context: int = Field(5, ge=2, description="last frames of a repair the correction reads")
     frames: int = Field(2, ge=1, description="last frames of a repair whose missing joints it corrects")
     ridge: float = Field(10.0, gt=0, description="ridge strength of the closed-form fit (features in units of 50 mm)")

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 import torch
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 from torch import nn
 
 from posefix import skeletons
@@ -33,14 +33,16 @@ def dct_matrix(n: int) -> torch.Tensor:
 
 
 class ForecasterConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
     format_version: int = FORMAT_VERSION
     kind: str = "forecaster"
     skeleton: str = "cmu25"
-    fps: float = 25.0
-    observed: int = 50
-    future: int = 25
-    width: int = 256
-    depth: int = 4
+    fps: float = Field(25.0, gt=0)
+    observed: int = Field(50, ge=2)
+    future: int = Field(25, ge=1)
+    width: int = Field(256, ge=1)
+    depth: int = Field(4, ge=1)
     scale_mm: float = Field(100.0, description="offsets are divided by this before the network")
     weights_sha256: str | None = None
     training: dict = Field(default_factory=dict)

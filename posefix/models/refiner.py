@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 
 from posefix.diffusion import NetworkConfig, build_network, make_sampler
 from posefix.errors import PosefixInputError
@@ -26,6 +26,8 @@ from posefix.validate import check_positions
 
 
 class RefinerNormalisation(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
     mean_pose: list[list[float]] = Field(description="(J, 3) mean training pose, mm")
     position_scale: float = Field(description="std of training positions around the mean pose, mm")
     residual_scale_by_horizon: list[float] = Field(
@@ -34,8 +36,8 @@ class RefinerNormalisation(BaseModel):
 
 class RefinerConfig(DiffusionModelConfig):
     kind: str = "refiner"
-    observed: int = 50
-    future: int = 25
+    observed: int = Field(50, ge=2)
+    future: int = Field(25, ge=1)
     network: NetworkConfig = NetworkConfig(kind="frames", frames=75)
     default_strength: float = 0.8
     normalisation: RefinerNormalisation

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from pydantic import BaseModel, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from posefix import skeletons
 from posefix.baselines import first_guess, interpolate_missing, interpolation_span
@@ -25,7 +25,7 @@ from posefix.models.end_correction import EndCorrection, EndCorrectionConfig
 from posefix.rigid import RigidLengths, enforce_rigid_lengths, guess_on_rigid_lengths, measured_lengths
 from posefix.skeletons import LIMBS
 from posefix.stages import RepairResult, RepairStage
-from posefix.validate import check_confidence, check_fps, check_mask, check_positions
+from posefix.validate import check_confidence, check_count, check_fps, check_mask, check_output, check_positions, check_seed
 
 # The confidence the network is trained to read as "observed but noisy" (1 means exact).
 NOISY_CONFIDENCE = 0.5
@@ -37,6 +37,8 @@ WINDOW_CHUNK = 128
 
 
 class Normalisation(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
     mean_pose: list[list[float]] = Field(description="(J, 3) mean training pose, mm")
     position_scale: float = Field(description="std of training positions around the mean pose, mm")
     residual_scale_by_span: list[float] = Field(
@@ -46,7 +48,7 @@ class Normalisation(BaseModel):
 
 class RepairerConfig(DiffusionModelConfig):
     kind: str = "repairer"
-    window: int = 50
+    window: int = Field(50, ge=2)
     future_frames: int = Field(0, description="trailing frames of each window that training always hid (a forecasting block)")
     future_decay: float | None = Field(None, description="first guess of those frames: damped velocity with this decay "
                                        "per frame (posefix.baselines.extrapolate_future); None holds the last frame")
@@ -97,7 +99,10 @@ class Repairer(ConditionalDenoiser, RepairStage):
     """
 
     name = "repairer"
-    supports_denoise = True
+    denoises = True
+    reports_uncertainty = True
+    stochastic = True
+    options = ("steps", "samples", "denoise", "keep_lengths", "skeleton")
 
     def __init__(self, config: RepairerConfig, network: torch.nn.Module | None = None):
         self.config = config
@@ -265,12 +270,11 @@ class Repairer(ConditionalDenoiser, RepairStage):
         observed = check_mask(mask, values)
         conf = check_confidence(confidence, observed)
         fps = self.config.fps if fps is None else check_fps(fps)
-        steps = self.config.default_steps if steps is None else int(steps)
-        samples = self.config.default_samples if samples is None else int(samples)
-        if not 1 <= steps <= self.config.diffusion_steps:
+        steps = self.config.default_steps if steps is None else check_count(steps, "steps")
+        samples = self.config.default_samples if samples is None else check_count(samples, "samples")
+        if steps > self.config.diffusion_steps:
             raise PosefixInputError(f"steps must be between 1 and {self.config.diffusion_steps}, got {steps}")
-        if samples < 1:
-            raise PosefixInputError(f"samples must be at least 1, got {samples}")
+        seed = check_seed(seed)
         single = values.ndim == 3
         if single:
             values, observed = values[None], observed[None]
@@ -296,19 +300,7 @@ class Repairer(ConditionalDenoiser, RepairStage):
                        for b in range(len(values))]
             values, known, trust = (np.stack(parts) for parts in zip(*bridged))
             conf = None if conf is None else trust
-        if (phases == 1 and self.upsampling(fps) == 1 and values.shape[1] == self.config.window
-                and self.enough_seen(observed).all()):
-            # Whole windows: sample them together, in chunks.
-            draws = np.concatenate([
-                self._sample_windows(values[i:i + WINDOW_CHUNK], observed[i:i + WINDOW_CHUNK], trust[i:i + WINDOW_CHUNK],
-                                     noisy[i:i + WINDOW_CHUNK], steps, samples, generator)
-                for i in range(0, len(values), WINDOW_CHUNK)
-            ], axis=1)
-        else:
-            draws = np.stack([
-                self._repair_one(values[b], known[b], trust[b], noisy[b], fps, steps, samples, generator)
-                for b in range(len(values))
-            ], axis=1)  # (S, B, T, J, 3)
+        draws = self._repair_sequences(values, known, trust, noisy, fps, steps, samples, generator)  # (S, B, T, J, 3)
         repaired = draws.mean(axis=0)
         keep = np.ones_like(known, dtype=np.float32) if conf is None else conf
         if denoise:
@@ -332,6 +324,7 @@ class Repairer(ConditionalDenoiser, RepairStage):
             shift = self.end_correction(repaired[exact_input], observed[exact_input])
             repaired[exact_input, -frames:] += shift
             draws[:, exact_input, -frames:] += shift[None]
+        check_output(repaired, "the Repairer")
         spread = np.sqrt(draws.var(axis=0).sum(axis=-1)) if samples > 1 else np.zeros(observed.shape, np.float32)
         spread = np.where(keep[..., 0] >= 1, 0.0, spread)  # joints kept exactly have no spread (not rounding noise)
         result = RepairResult(positions=repaired.astype(np.float32), uncertainty=spread.astype(np.float32), samples=draws.astype(np.float32))
@@ -342,57 +335,64 @@ class Repairer(ConditionalDenoiser, RepairStage):
     def repair_batch(self, positions, mask, confidence=None) -> RepairResult:
         return self.repair(positions, mask, confidence=confidence)
 
-    def _repair_one(self, values, observed, conf, noisy, fps, steps, samples, generator) -> np.ndarray:
-        """One sequence (T, J, 3) at ``fps`` -> samples (S, T, J, 3), upsampled (``upsampling``) or in interleaved
-        phases (``rate_phases``, their short gaps already bridged)."""
+    def _repair_sequences(self, values, observed, conf, noisy, fps, steps, samples, generator) -> np.ndarray:
+        """Sequences (B, T, J, 3) at ``fps`` -> samples (S, B, T, J, 3), upsampled first (``upsampling``) or in
+        interleaved phases (``rate_phases``, their short gaps already bridged)."""
         up = self.upsampling(fps)
         if up > 1:
-            dense = self._repair_one(*upsample(values, observed, conf, up), noisy, fps * up, steps, samples, generator)
-            return dense[:, ::up]
+            dense = [upsample(values[b], observed[b], conf[b], up) for b in range(len(values))]
+            dense_values, dense_mask, dense_conf = (np.stack(parts) for parts in zip(*dense))
+            return self._repair_sequences(dense_values, dense_mask, dense_conf, noisy, fps * up, steps, samples,
+                                          generator)[:, :, ::up]
         fallback = interpolate_missing(values, observed).astype(np.float32)
         phases = self.rate_phases(fps)
         out = np.empty((samples,) + values.shape, np.float32)
-        for p in range(min(phases, len(values))):
-            out[:, p::phases] = self._repair_frames(values[p::phases], observed[p::phases], conf[p::phases],
-                                                    noisy, fallback[p::phases], steps, samples, generator)
+        for p in range(min(phases, values.shape[1])):
+            out[:, :, p::phases] = self._repair_frames(values[:, p::phases], observed[:, p::phases], conf[:, p::phases],
+                                                       noisy, fallback[:, p::phases], steps, samples, generator)
         return out
 
     def _repair_frames(self, values, observed, conf, noisy, fallback, steps, samples, generator) -> np.ndarray:
-        """(T, J, 3) frame for frame -> samples (S, T, J, 3): one window padded in front, or windows overlapping
-        by half blended with triangular weights, sampled in chunks so memory does not grow with their number.
-        A window that sees too little (``enough_seen``) takes ``fallback`` (linear interpolation across the gap,
-        from the whole sequence), its samples spread by the correction size expected for a gap that long."""
-        window, frames = self.config.window, len(values)
+        """(B, T, J, 3) frame for frame -> samples (S, B, T, J, 3): one window padded in front, or windows
+        overlapping by half blended with triangular weights, sampled in chunks of ``WINDOW_CHUNK`` so memory does
+        not grow with their number. A window that sees too little (``enough_seen``) takes ``fallback`` (linear
+        interpolation across the gap, from the whole sequence), its samples spread by the correction size
+        expected for a gap that long."""
+        window, frames = self.config.window, values.shape[1]
         pad = max(0, window - frames)
         if pad:
             # Short sequences are padded as missing before their first frame.
-            values = np.concatenate([np.full((pad,) + values.shape[1:], np.nan, np.float32), values])
-            observed = np.concatenate([np.zeros((pad, values.shape[1]), bool), observed])
-            conf = np.concatenate([np.zeros((pad, values.shape[1]), np.float32), conf])
-            fallback = np.concatenate([np.repeat(fallback[:1], pad, axis=0), fallback])
-        length = len(values)
+            values = np.concatenate([np.full(values.shape[:1] + (pad,) + values.shape[2:], np.nan, np.float32), values], axis=1)
+            observed = np.concatenate([np.zeros(observed.shape[:1] + (pad,) + observed.shape[2:], bool), observed], axis=1)
+            conf = np.concatenate([np.zeros(conf.shape[:1] + (pad,) + conf.shape[2:], np.float32), conf], axis=1)
+            fallback = np.concatenate([np.repeat(fallback[:, :1], pad, axis=1), fallback], axis=1)
+        length = values.shape[1]
         starts = list(range(0, length - window + 1, window // 2))
         if starts[-1] != length - window:
             starts.append(length - window)
+        windows = [(b, start) for b in range(len(values)) for start in starts]
         ramp = np.minimum(np.arange(1, window + 1), np.arange(window, 0, -1)).astype(np.float32)
-        total = np.zeros((samples, length) + values.shape[1:], np.float32)
+        total = np.zeros((samples,) + values.shape, np.float32)
         weight = np.zeros(length, np.float32)
-        for i in range(0, len(starts), WINDOW_CHUNK):
-            chunk = starts[i:i + WINDOW_CHUNK]
-            m = np.stack([observed[s:s + window] for s in chunk])
-            draws = np.empty((samples, len(chunk), window) + values.shape[1:], np.float32)
-            seen = self.enough_seen(m, real=window - np.maximum(pad - np.asarray(chunk), 0))
+        for start in starts:
+            weight[start:start + window] += ramp
+        for i in range(0, len(windows), WINDOW_CHUNK):
+            chunk = windows[i:i + WINDOW_CHUNK]
+
+            def cut(array, chunk=chunk):
+                return np.stack([array[b, s:s + window] for b, s in chunk])
+
+            m = cut(observed)
+            seen = self.enough_seen(m, real=window - np.maximum(pad - np.array([s for _, s in chunk]), 0))
+            draws = np.empty((samples, len(chunk), window) + values.shape[2:], np.float32)
             if seen.any():
-                v = np.stack([values[s:s + window] for s, keep in zip(chunk, seen) if keep])
-                c = np.stack([conf[s:s + window] for s, keep in zip(chunk, seen) if keep])
-                draws[:, seen] = self._sample_windows(v, m[seen], c, np.full(len(v), noisy), steps, samples, generator)
+                draws[:, seen] = self._sample_windows(cut(values)[seen], m[seen], cut(conf)[seen],
+                                                      noisy[[b for b, _ in chunk]][seen], steps, samples, generator)
             if not seen.all():
-                draws[:, ~seen] = self._interpolated_windows(np.stack([fallback[s:s + window] for s, keep in zip(chunk, seen)
-                                                                     if not keep]), m[~seen], samples, generator)
-            for j, s in enumerate(chunk):
-                total[:, s:s + window] += draws[:, j] * ramp[None, :, None, None]
-                weight[s:s + window] += ramp
-        return (total / weight[None, :, None, None])[:, pad:]
+                draws[:, ~seen] = self._interpolated_windows(cut(fallback)[~seen], m[~seen], samples, generator)
+            for j, (b, s) in enumerate(chunk):
+                total[:, b, s:s + window] += draws[:, j] * ramp[None, :, None, None]
+        return (total / weight[None, None, :, None, None])[:, :, pad:]
 
     def _interpolated_windows(self, fallback, mask, samples, generator) -> np.ndarray:
         """(N, W, J, 3) interpolated windows -> samples (S, N, W, J, 3) whose mean is the interpolation."""

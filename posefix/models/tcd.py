@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 
 from posefix.errors import PosefixInputError
 from posefix.models.conditional import FORMAT_VERSION
@@ -29,16 +29,18 @@ from posefix.validate import check_mask, check_positions
 
 
 class TCDConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
     format_version: int = FORMAT_VERSION
     kind: str = "tcd"
     skeleton: str = "cmu25"
-    fps: float = 25.0
-    observed: int = 50
-    future: int = 25
+    fps: float = Field(25.0, gt=0)
+    observed: int = Field(50, ge=2)
+    future: int = Field(25, ge=1)
     short_frames: int = Field(5, description="K: future frames the short-term block predicts")
     short: RepairerConfig
     long: RefinerConfig
-    default_samples: int = 5
+    default_samples: int = Field(5, ge=1)
     weights_sha256: str | None = None
     training: dict = Field(default_factory=dict, description="how the weights were made")
 
