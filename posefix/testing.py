@@ -1,4 +1,7 @@
-"""Stand-ins for HRI's ``AttModel`` and PGBIG's ``MultiStageModel``, for tests and examples without the real code.
+"""Stand-ins for HRI's and PGBIG's models, and the contract checks every stage and predictor must pass.
+
+``check_repair_stage`` and ``check_predictor`` assert the stage contract on real motion; run them on your
+own stages and predictors. The stand-ins are for tests and examples without the official code.
 
 They behave like the official modules wherever a shim around them can go wrong: the same
 constructor and ``forward`` argument names, the frames they read, the output layouts, a
@@ -15,6 +18,7 @@ from __future__ import annotations
 from types import SimpleNamespace
 from typing import Callable
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -95,3 +99,90 @@ class MultiStageModelStandIn(nn.Module):
         # The earlier stages are worse guesses; a shim must take the final one.
         earlier = [torch.cat([head, future + 100.0 * stage * frames.view(1, -1, 1)], dim=1) for stage in (1, 2, 3)]
         return (final, *earlier)
+
+
+# --- contract checks: every stage and predictor, the same way (as scikit-learn checks its estimators) ---
+
+def check_repair_stage(stage, positions: np.ndarray, *, fps: float | None = None) -> None:
+    """Assert that a repair stage honours the stage contract on ``positions`` (T, J, 3), complete real motion in mm.
+
+    Checked: shapes (one sequence and a batch), finite output, observed joints kept exactly, values under a
+    False mask ignored, the caller's arrays unchanged, seeds reproducible, the rate contract, clear errors
+    for bad input, and the declared capabilities (``uncertainty`` when ``reports_uncertainty``).
+    """
+    from posefix.errors import PosefixInputError
+    from posefix.stages import RepairResult, RepairStage
+
+    assert isinstance(stage, RepairStage), f"{type(stage).__name__} is not a RepairStage"
+    rate = fps if fps is not None else (stage.fps or 25.0)
+    clean = np.asarray(positions, np.float32)
+    mask = np.random.default_rng(0).random(clean.shape[:2]) > 0.3
+    mask[-1, 0] = False
+    holes = np.where(mask[..., None], clean, np.nan).astype(np.float32)
+    before = holes.copy()
+    out = stage.repair(holes, fps=rate, seed=0)
+    assert isinstance(out, RepairResult)
+    np.testing.assert_array_equal(holes, before, err_msg="repair changed the caller's array")
+    assert out.positions.shape == clean.shape and np.isfinite(out.positions).all()
+    np.testing.assert_array_equal(out.positions[mask], clean[mask], err_msg="observed joints moved")
+    garbage = np.where(mask[..., None], clean, 1234.5).astype(np.float32)
+    mask_before = mask.copy()
+    masked = stage.repair(garbage, mask, fps=rate, seed=0)
+    np.testing.assert_array_equal(mask, mask_before, err_msg="repair changed the caller's mask")
+    np.testing.assert_allclose(masked.positions, out.positions, atol=1e-4, err_msg="values under a False mask were read")
+    again = stage.repair(holes, fps=rate, seed=0)
+    np.testing.assert_array_equal(again.positions, out.positions, err_msg="the same seed gave another result")
+    batch = stage.repair(np.stack([holes, holes]), fps=rate, seed=0)
+    assert batch.positions.shape == (2,) + clean.shape
+    if stage.reports_uncertainty:
+        assert out.uncertainty is not None and out.uncertainty.shape == mask.shape
+        assert np.isfinite(out.uncertainty).all() and (out.uncertainty[mask] == 0).all()
+    if stage.fps is None:
+        assert stage.repair(holes, fps=2 * rate, seed=0).positions.shape == clean.shape
+    else:
+        _raises(PosefixInputError, lambda: stage.repair(holes, fps=2 * stage.fps))
+    bad = holes.copy()
+    bad[0, 0, 0] = np.inf
+    _raises(PosefixInputError, lambda: stage.repair(bad))
+    _raises(PosefixInputError, lambda: stage.repair(holes[:, :-1]) if stage.skeleton else stage.repair(holes[:1]))
+    _raises(PosefixInputError, lambda: stage.repair(holes, no_such_option=1))
+    _raises(PosefixInputError, lambda: stage.repair(np.full_like(holes, np.nan)))
+
+
+def check_predictor(predictor, positions: np.ndarray, horizon: int = 10) -> None:
+    """Assert that ``predictor`` honours the Predictor protocol on ``positions`` (T, J, 3), complete real motion in mm,
+    with T at least ``predictor.observed_frames`` + 5: declared attributes, output shape and finiteness, the
+    caller's tensor unchanged, only the last ``observed_frames`` frames read, and its place in a Pipeline."""
+    from posefix import skeletons
+    from posefix.errors import PosefixInputError
+    from posefix.pipeline import Pipeline
+    from posefix.stages import Predictor
+
+    assert isinstance(predictor, Predictor), f"{type(predictor).__name__} does not honour the Predictor protocol"
+    skeletons.get(predictor.skeleton)
+    assert float(predictor.fps) > 0 and int(predictor.observed_frames) >= 1
+    clean = torch.from_numpy(np.asarray(positions, np.float32))[None]
+    before = clean.clone()
+
+    def predict(observed):
+        torch.manual_seed(0)  # a stochastic predictor draws from torch's generator
+        return predictor.predict(observed, horizon)
+
+    out = predict(clean)
+    assert torch.equal(clean, before), "predict changed the caller's tensor"
+    assert tuple(out.shape) == (1, horizon) + tuple(clean.shape[2:]) and torch.isfinite(out).all()
+    earlier = clean.clone()
+    earlier[:, : -predictor.observed_frames] += 500.0
+    torch.testing.assert_close(predict(earlier), out, msg="frames before observed_frames were read")
+    torch.manual_seed(0)
+    result = Pipeline(predictor=predictor)(np.asarray(positions, np.float32), horizon=horizon, fps=predictor.fps)
+    np.testing.assert_allclose(result.forecast, out[0].numpy(), rtol=1e-5, atol=1e-3)
+    _raises(PosefixInputError, lambda: Pipeline(predictor=predictor)(positions, horizon=horizon, fps=predictor.fps * 2))
+
+
+def _raises(kind, call) -> None:
+    try:
+        call()
+    except kind:
+        return
+    raise AssertionError(f"expected {kind.__name__}")

@@ -242,6 +242,7 @@ class Repairer(ConditionalDenoiser, RepairStage):
         denoise: bool = False,
         keep_lengths: bool = True,
         skeleton: str | None = None,
+        **unknown,
     ) -> RepairResult:
         """Repair (T, J, 3) or (B, T, J, 3) positions in mm (numpy or torch).
 
@@ -261,6 +262,7 @@ class Repairer(ConditionalDenoiser, RepairStage):
         A model with an ``end_correction`` then moves the missing joints of the last frames of each
         sequence with exact observations at the model's rate (posefix.models.end_correction).
         """
+        self.check_options(unknown)
         if skeleton is not None and skeleton != self.skeleton:
             raise PosefixInputError(
                 f"the input is on skeleton {skeleton!r} but this Repairer was trained on {self.skeleton!r}; "
@@ -390,6 +392,12 @@ class Repairer(ConditionalDenoiser, RepairStage):
                                                       noisy[[b for b, _ in chunk]][seen], steps, samples, generator)
             if not seen.all():
                 draws[:, ~seen] = self._interpolated_windows(cut(fallback)[~seen], m[~seen], samples, generator)
+            # A joint a window never sees is known to it only through the rest of the body; interpolation across
+            # the whole gap, which sees the joint before and after the window, knows it better.
+            unseen = ~m.any(axis=1)  # (N, J)
+            if unseen[seen].any():
+                interpolated = self._interpolated_windows(cut(fallback), m, samples, generator)
+                draws = np.where(unseen[None, :, None, :, None], interpolated, draws)
             for j, (b, s) in enumerate(chunk):
                 total[:, b, s:s + window] += draws[:, j] * ramp[None, :, None, None]
         return (total / weight[None, None, :, None, None])[:, :, pad:]
