@@ -18,6 +18,11 @@ from rich.console import Console
 
 from posefix.errors import PosefixError, PosefixInputError
 
+try:  # typer vendors click from its 0.2x releases on; older ones use the click package
+    from typer._click import ClickException
+except ImportError:
+    from click import ClickException
+
 app = typer.Typer(
     help="posefix: repair occluded, noisy 3D pose sequences and make frozen forecasters robust to them.\n\n"
     "Files are .npz with 'positions' (T, J, 3) in mm (NaN = missing), optional 'mask', 'confidence', "
@@ -31,6 +36,26 @@ app.add_typer(train_app, name="train")
 # Wide tables when the output is a file or a pipe (rich would cut them to 80 columns).
 console = Console(width=None if sys.stdout.isatty() else 200)
 err_console = Console(stderr=True, soft_wrap=True)
+
+
+SEED_MAX = 2**63 - 1  # what torch and numpy accept as a seed
+FPS_HELP = "Frame rate of SOURCE, for a file that does not store one (a stored one must agree)."
+SKELETON_HELP = "Skeleton of SOURCE (cmu38, cmu25, h36m32, h36m22, h36m17), for a file that does not store one."
+
+
+def _load(source: Path, fps: float | None, skeleton: str | None):
+    from posefix.io import load
+
+    if skeleton is not None:
+        from posefix import skeletons
+
+        skeletons.get(skeleton)
+    return load(source, fps=fps, skeleton=skeleton)
+
+
+def _provenance(sequence) -> np.ndarray:
+    """Which joints were truly observed: a repaired file keeps it in 'observed_mask', others in their mask."""
+    return sequence.extras.get("observed_mask", sequence.mask)
 
 
 def _default_output(source: Path, tag: str) -> Path:
@@ -49,8 +74,11 @@ def convert(
     """Convert an exp-map text file to canonical positions (mm, root-relative, y up)."""
     from posefix.io import read_expmap, save
 
+    from posefix.validate import check_fps
+
     if format not in (None, "cmu", "h36m"):
         raise PosefixInputError(f"--format must be cmu or h36m, got {format!r}")
+    fps = check_fps(fps, "--fps")
     sequence = read_expmap(source, fps=fps, skeleton=skeleton, format=format)
     output = output or source.with_suffix(".npz")
     save(output, sequence, source=source)
@@ -63,13 +91,17 @@ def corrupt_command(
     pattern: str = typer.Option(..., "--pattern", "-p", help="random-joints-P, leg-arm, structured-leg, missing-frames, gauss-SIGMA or estimator "
                                  "(PROTOCOLS.md); leg-arm-mirrored and structured-leg-mirrored hide the other side."),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output .npz (default: SOURCE.corrupted.npz)."),
-    seed: int = typer.Option(0, help="Seed of the random draws."),
+    seed: int = typer.Option(0, min=0, max=SEED_MAX, help="Seed of the random draws (0 or more)."),
+    fps: Optional[float] = typer.Option(None, help=FPS_HELP),
+    skeleton: Optional[str] = typer.Option(None, help=SKELETON_HELP),
 ):
     """Apply one of the benchmark's seeded occlusion/noise patterns to a clean sequence."""
     from posefix.corrupt import corrupt
-    from posefix.io import load, save
+    from posefix.io import save
+    from posefix.validate import check_seed
 
-    sequence = load(source)
+    seed = check_seed(seed)
+    sequence = _load(source, fps, skeleton)
     if not sequence.mask.all():
         raise PosefixInputError(f"{source}: already has missing joints; corrupt a complete sequence")
     corrupted = corrupt(sequence.positions, pattern, seed, sequence.skeleton)
@@ -104,26 +136,28 @@ def repair(
     steps: Optional[int] = typer.Option(None, help="Sampler steps: 50 = DDPM, fewer = DDIM (default: the model's)."),
     samples: Optional[int] = typer.Option(None, help="Samples averaged; their spread is the uncertainty."),
     denoise: bool = typer.Option(False, "--denoise", help="Let observed joints move too (noisy input from a pose estimator)."),
-    seed: Optional[int] = typer.Option(None, help="Seed for reproducible samples."),
+    seed: Optional[int] = typer.Option(None, min=0, max=SEED_MAX, help="Seed for reproducible samples (0 or more)."),
+    fps: Optional[float] = typer.Option(None, help=FPS_HELP),
+    skeleton: Optional[str] = typer.Option(None, help=SKELETON_HELP),
 ):
     """Fill missing joints (and with --denoise clean noisy ones).
 
     Writes 'positions' (complete), 'observed_mask' (the observation mask used:
     False = repaired) and, for the diffusion Repairer, 'uncertainty' (T, J) in mm.
     """
-    from posefix.io import load, save
+    from posefix.io import save
 
-    sequence = load(source)
+    sequence = _load(source, fps, skeleton)
     stage = _repair_stage(method, model)
-    if method == RepairMethod.repairer:
-        result = stage.repair(sequence.positions, sequence.mask, confidence=sequence.confidence, fps=sequence.fps,
-                              steps=steps, samples=samples, seed=seed, denoise=denoise, skeleton=sequence.skeleton)
-    else:
-        result = stage.repair(sequence.positions, sequence.mask)
+    options = {"steps": steps, "samples": samples, "denoise": denoise, "skeleton": sequence.skeleton}
+    if not stage.denoises and denoise:
+        raise PosefixInputError(f"--denoise needs a stage that cleans observed joints; --method {method.value} does not")
+    result = stage.repair(sequence.positions, sequence.mask, confidence=sequence.confidence, fps=sequence.fps, seed=seed,
+                          **{key: value for key, value in options.items() if key in stage.options})
     output = output or _default_output(source, "repaired")
     extra = {} if result.uncertainty is None else {"uncertainty": result.uncertainty}
     repaired = sequence.with_positions(result.positions, np.ones_like(sequence.mask))
-    save(output, repaired, source=source, observed_mask=sequence.mask, **extra)
+    save(output, repaired, source=source, observed_mask=_provenance(sequence), **extra)
     console.print(f"wrote {output}: {int((~sequence.mask).sum())} missing joints filled with {method.value}")
 
 
@@ -137,19 +171,22 @@ def predict(
     model: str = typer.Option("cmu25", "--model", help="Repairer to use with --repair."),
     refiner: str = typer.Option("cmu25", "--refiner", help="Refiner to use with --refine (name or folder)."),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output .npz (default: SOURCE.forecast.npz)."),
+    fps: Optional[float] = typer.Option(None, help=FPS_HELP),
+    skeleton: Optional[str] = typer.Option(None, help=SKELETON_HELP),
 ):
     """Forecast future frames with any predictor, optionally repairing the observation first and
     refining the forecast after.
 
-    Writes 'positions' (the observation the predictor saw), 'observed_mask',
-    'forecast' (horizon, J, 3) in mm and, with --refine, 'refined'.
+    Writes 'positions' (the observation the predictor saw), 'observed_mask' (which joints were
+    truly observed, kept from a repaired file), 'forecast' (horizon, J, 3) in mm and, with
+    --refine, 'refined'.
     """
     from posefix.adapters import load_predictor
-    from posefix.io import load, save
+    from posefix.io import save
     from posefix.models import Refiner
     from posefix.pipeline import Pipeline
 
-    sequence = load(source)
+    sequence = _load(source, fps, skeleton)
     forecaster = load_predictor(predictor, skeleton=sequence.skeleton, fps=sequence.fps)
     pre = _repair_stage(RepairMethod.repairer, model) if repair_first else None
     post = Refiner.from_pretrained(refiner) if refine else None
@@ -157,7 +194,7 @@ def predict(
     output = output or _default_output(source, "forecast")
     extra = {} if result.refined is None else {"refined": result.refined}
     save(output, sequence.with_positions(result.repaired, np.ones_like(sequence.mask)), source=source,
-         observed_mask=sequence.mask, forecast=result.forecast, **extra)
+         observed_mask=_provenance(sequence), forecast=result.forecast, **extra)
     timings = ", ".join(f"{k} {v * 1000:.1f} ms" for k, v in result.timings.items())
     console.print(f"wrote {output}: {horizon} frames from {predictor}{' refined' if refine else ''} ({timings})")
 
@@ -166,14 +203,17 @@ def predict(
 def plot(
     source: Path = typer.Argument(..., help="A posefix .npz (repaired files mark repaired joints; forecast files add the forecast)."),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help=".png (strip of frames) or .gif (animation)."),
-    panels: int = typer.Option(8, help="Frames in a .png strip."),
+    panels: int = typer.Option(8, min=1, help="Frames in a .png strip (1 or more)."),
+    fps: Optional[float] = typer.Option(None, help=FPS_HELP),
+    skeleton: Optional[str] = typer.Option(None, help=SKELETON_HELP),
 ):
     """Draw a sequence: observed joints blue, repaired red, forecast orange, refined green."""
-    from posefix.io import load
     from posefix.plot import plot_sequence
 
-    sequence = load(source)
-    mask = sequence.extras.get("observed_mask", sequence.mask)
+    sequence = _load(source, fps, skeleton)
+    if not sequence.mask.any():
+        raise PosefixInputError(f"{source}: every joint is missing in every frame; there is nothing to draw")
+    mask = _provenance(sequence)
     output = output or source.with_suffix(".png")
     if output.resolve() == source.resolve():
         raise PosefixInputError("the output path is the input file; choose another output")
@@ -205,7 +245,7 @@ def bench(
     steps: Optional[int] = typer.Option(None, help="Repairer sampler steps (default: the model's)."),
     json_path: Optional[Path] = typer.Option(None, "--json", help="Also write every record as JSON here."),
     quick: bool = typer.Option(False, "--quick", help="Every 5th window only: a smoke test in under a minute."),
-    seed: int = typer.Option(0, help="Seed of the corruptions."),
+    seed: int = typer.Option(0, min=0, max=SEED_MAX, help="Seed of the corruptions."),
     corruption: Optional[list[str]] = typer.Option(None, help="With repair/forecast/pipeline: only this corruption "
                                                    "(repeat the option; default: every pattern of PROTOCOLS.md; leg-arm-mirrored and "
                                                    "structured-leg-mirrored hide the other side of the body)."),
@@ -288,7 +328,7 @@ def train_repairer_command(
     width: int = typer.Option(256, help="Network width."),
     depth: Optional[int] = typer.Option(None, help="Residual layers (each temporal then spatial); default 8, or with "
                                         "--init that Repairer's; more than --init's adds layers that start as identity maps."),
-    seed: int = typer.Option(0, help="Seed of weights, batches and corruptions."),
+    seed: int = typer.Option(0, min=0, max=SEED_MAX, help="Seed of weights, batches and corruptions."),
     device: str = typer.Option("cpu", help="cpu or cuda."),
     resume: bool = typer.Option(False, "--resume", help="Continue from OUT/checkpoint.safetensors."),
     threads: Optional[int] = typer.Option(None, help="Torch threads (default: torch's choice)."),
@@ -354,7 +394,7 @@ def train_end_correction_command(
     hold_out: Optional[list[str]] = typer.Option(None, help="Leave this train-split file out (repeat the option); "
                                                  "default: the files the Repairer held out of its own training."),
     speed: list[float] = typer.Option([0.8, 1.0, 1.25], help="Playback speeds of the windows; repeat the option."),
-    seed: int = typer.Option(0, help="Seed of the corruptions, mirroring and samples."),
+    seed: int = typer.Option(0, min=0, max=SEED_MAX, help="Seed of the corruptions, mirroring and samples."),
     threads: Optional[int] = typer.Option(None, help="Torch threads."),
 ):
     """Fit a linear correction of the missing joints at the end of each repaired window (closed form).
@@ -385,7 +425,7 @@ def train_refiner_command(
     iterations: Optional[int] = typer.Option(None, help="Optimiser steps (default 4000, or 1500 when fine-tuning)."),
     batch_size: int = typer.Option(32, help="Windows per step (per process under torchrun)."),
     lr: Optional[float] = typer.Option(None, help="Peak learning rate (default 5e-4, or 2e-4 when fine-tuning)."),
-    seed: int = typer.Option(0, help="Seed of batches, corruptions and forecast draws."),
+    seed: int = typer.Option(0, min=0, max=SEED_MAX, help="Seed of batches, corruptions and forecast draws."),
     device: str = typer.Option("cpu", help="cpu or cuda."),
     threads: Optional[int] = typer.Option(None, help="Torch threads."),
     resume: bool = typer.Option(False, "--resume", help="Continue from OUT/checkpoint.safetensors."),
@@ -416,7 +456,7 @@ def train_tcd_command(
     long: Optional[Path] = typer.Option(None, help="An already trained long-term block (skips its training)."),
     short_iterations: int = typer.Option(3000, help="Steps of the short-term block."),
     long_iterations: int = typer.Option(3000, help="Steps of the long-term block."),
-    seed: int = typer.Option(0, help="Seed."),
+    seed: int = typer.Option(0, min=0, max=SEED_MAX, help="Seed."),
     device: str = typer.Option("cpu", help="cpu or cuda."),
     threads: Optional[int] = typer.Option(None, help="Torch threads."),
     resume: bool = typer.Option(False, "--resume", help="Continue each block from its checkpoint."),
@@ -440,7 +480,7 @@ def train_forecaster_command(
     out: Path = typer.Option(Path("runs/forecaster"), help="Run folder: log and final/ with the model."),
     iterations: int = typer.Option(6000, help="Optimiser steps."),
     batch_size: int = typer.Option(64, help="Windows per step."),
-    seed: int = typer.Option(0, help="Seed of weights and batches."),
+    seed: int = typer.Option(0, min=0, max=SEED_MAX, help="Seed of weights and batches."),
     threads: Optional[int] = typer.Option(None, help="Torch threads."),
     stride: int = typer.Option(2, help="Frames between training windows."),
     phase: list[float] = typer.Option([0.0, 0.2, 0.4, 0.6, 0.8], help="Resampling phase offsets; repeat the option."),
@@ -473,7 +513,7 @@ def models():
 def demo(
     output: Path = typer.Option(Path("posefix-demo"), "-o", "--output", help="Folder for the demo's files."),
     pattern: str = typer.Option("leg-arm", help="Corruption applied to the bundled sample."),
-    seed: int = typer.Option(0, help="Seed of the corruption and the samples."),
+    seed: int = typer.Option(0, min=0, max=SEED_MAX, help="Seed of the corruption and the samples."),
 ):
     """Corrupt -> repair -> forecast -> picture on a bundled CMU sample, printing the errors."""
     from posefix.demo import run_demo
@@ -492,15 +532,29 @@ def option_name(location) -> str:
 
 def main() -> None:
     try:
-        app()
+        code = app(standalone_mode=False)
+    except ClickException as exc:
+        # A missing or malformed option: one line, as for every other bad input.
+        command = f" {exc.ctx.info_name}" if getattr(exc, "ctx", None) is not None and exc.ctx.parent is not None else ""
+        if exc.format_message():  # empty when the help was shown for a bare command
+            err_console.print(f"[red]error:[/red] {exc.format_message()} (see `posefix{command} --help`)", highlight=False)
+        sys.exit(exc.exit_code)
+    except typer.Abort:
+        sys.exit(1)
     except PosefixError as exc:
         err_console.print(f"[red]error:[/red] {exc}", highlight=False)
+        sys.exit(2)
+    except OSError as exc:
+        # Reading or writing failed outside posefix's own checks (permissions, a full disk, a vanished file).
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        err_console.print(f"[red]error:[/red] {where}{exc.strerror or exc}", highlight=False)
         sys.exit(2)
     except ValidationError as exc:
         # A setting the options accept but the config does not (a negative weight, say): name the option.
         reasons = "; ".join(f"--{option_name(e['loc'])}: {e['msg']}" for e in exc.errors())
         err_console.print(f"[red]error:[/red] {reasons}", highlight=False)
         sys.exit(2)
+    sys.exit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":

@@ -119,7 +119,8 @@ def load_config(folder: Path, expected_kind: str):
     try:
         return model_class, config_class.model_validate(raw)
     except ValidationError as exc:
-        raise PosefixWeightsError(f"{config_path}: invalid configuration:\n{exc}") from None
+        reasons = "; ".join(f"{'.'.join(map(str, e['loc'])) or 'config'}: {e['msg']}" for e in exc.errors())
+        raise PosefixWeightsError(f"{config_path}: invalid configuration: {reasons}") from None
 
 
 def load_pretrained(name_or_path: str | os.PathLike, expected_kind: str, verify: bool = True):

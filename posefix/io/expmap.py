@@ -12,6 +12,7 @@ from posefix import skeletons
 from posefix.errors import PosefixInputError
 from posefix.io.fk import protocol_fk
 from posefix.io.resample import resample
+from posefix.validate import check_fps
 from posefix.sequence import Sequence
 
 FORMATS = {"cmu": ("cmu38", 117), "h36m": ("h36m32", 99)}
@@ -99,5 +100,9 @@ def read_expmap(
     full = skeletons.get(full_name)
     expmaps = rows[:, np.asarray(full.expmap_columns)]
     positions = protocol_fk(expmaps, full)[:, list(target.full_indices)]
-    positions, _ = resample(positions, skeletons.native_fps(full_name), fps, phase=phase)
+    native = skeletons.native_fps(full_name)
+    positions, _ = resample(positions, native, check_fps(fps), phase=phase)
+    if len(positions) < 2:
+        raise PosefixInputError(f"{path}: {len(rows) / native:.2f} s of motion at {fps:g} fps is {len(positions)} frame; "
+                                "at least 2 are needed: choose a higher --fps")
     return Sequence(positions=positions.astype(np.float32), fps=fps, skeleton=skeleton)

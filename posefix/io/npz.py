@@ -11,6 +11,7 @@ import numpy as np
 from posefix.errors import PosefixInputError
 from posefix.io.atomic import atomic_write
 from posefix.sequence import Sequence
+from posefix.validate import check_fps
 
 _KNOWN = ("positions", "mask", "confidence", "fps", "skeleton")
 
@@ -22,26 +23,41 @@ def load(path: str | os.PathLike, *, skeleton: str | None = None, fps: float | N
         raise PosefixInputError(f"{path}: no such file")
     if path.stat().st_size == 0:
         raise PosefixInputError(f"{path}: the file is empty")
+    with open(path, "rb") as handle:
+        zipped = handle.read(4) == b"PK\x03\x04"
     if not zipfile.is_zipfile(path):
+        if zipped:
+            raise PosefixInputError(f"{path}: the .npz file is truncated or corrupted (its zip directory is missing)")
         raise PosefixInputError(
             f"{path}: not an .npz file; convert CMU or Human3.6M text with `posefix convert {path} -o out.npz`"
         )
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {key: data[key] for key in data.files}
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+    except ValueError as exc:
+        if "allow_pickle" in str(exc):
+            raise PosefixInputError(f"{path}: holds object arrays (pickled Python objects), which posefix never loads "
+                                    "(a pickle can run code); save plain numeric arrays") from None
+        raise PosefixInputError(f"{path}: the .npz file is truncated or corrupted ({exc})") from None
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
         raise PosefixInputError(f"{path}: the .npz file is truncated or corrupted ({exc})") from None
     if "positions" not in arrays:
         raise PosefixInputError(f"{path}: no 'positions' array (found: {', '.join(arrays) or 'nothing'})")
-    file_skeleton = str(arrays["skeleton"]) if "skeleton" in arrays else None
-    file_fps = float(arrays["fps"]) if "fps" in arrays else None
+    file_skeleton = _scalar_text(arrays, "skeleton", path)
+    file_fps = _file_fps(arrays, path)
     if skeleton is not None and file_skeleton is not None and skeleton != file_skeleton:
-        raise PosefixInputError(f"{path}: the file says skeleton {file_skeleton!r}, but {skeleton!r} was asked for")
-    chosen_skeleton = file_skeleton or skeleton
-    chosen_fps = file_fps or fps
+        raise PosefixInputError(f"{path}: the file says skeleton {file_skeleton!r}, but {skeleton!r} was asked for "
+                                "(leave --skeleton out to use the file's)")
+    if fps is not None and file_fps is not None and abs(check_fps(fps) - file_fps) > 1e-9:
+        raise PosefixInputError(f"{path}: the file says {file_fps:g} fps, but {fps:g} was asked for "
+                                "(leave --fps out to use the file's; resample with `posefix convert` to change it)")
+    chosen_skeleton = file_skeleton if file_skeleton is not None else skeleton
+    chosen_fps = file_fps if file_fps is not None else fps
     if chosen_skeleton is None or chosen_fps is None:
         missing = [n for n, v in (("skeleton", chosen_skeleton), ("fps", chosen_fps)) if v is None]
-        raise PosefixInputError(f"{path}: the file does not say its {' and '.join(missing)}; pass them explicitly")
+        flags = " and ".join(f"--{n}" for n in missing)
+        raise PosefixInputError(f"{path}: the file does not say its {' and '.join(missing)}; pass {flags} "
+                                f"(or {', '.join(f'{n}=...' for n in missing)} to posefix.load)")
     try:
         return Sequence(
             positions=arrays["positions"],
@@ -53,6 +69,28 @@ def load(path: str | os.PathLike, *, skeleton: str | None = None, fps: float | N
         )
     except PosefixInputError as exc:
         raise PosefixInputError(f"{path}: {exc}") from None
+
+
+def _scalar_text(arrays: dict, key: str, path: Path) -> str | None:
+    if key not in arrays:
+        return None
+    value = arrays[key]
+    if value.ndim != 0 or value.dtype.kind not in "US":
+        raise PosefixInputError(f"{path}: '{key}' must be one name (a string), got an array of shape {value.shape} "
+                                f"and dtype {value.dtype}")
+    return str(value)
+
+
+def _file_fps(arrays: dict, path: Path) -> float | None:
+    if "fps" not in arrays:
+        return None
+    value = arrays["fps"]
+    if value.ndim != 0 or value.dtype.kind not in "iuf":
+        raise PosefixInputError(f"{path}: 'fps' must be one number, got {value!r}; rewrite it as a number")
+    try:
+        return check_fps(value.item())
+    except PosefixInputError as exc:
+        raise PosefixInputError(f"{path}: the file's {exc}") from None
 
 
 def atomic_savez(path: str | os.PathLike, arrays: dict[str, np.ndarray], *, source: str | os.PathLike | None = None) -> Path:
