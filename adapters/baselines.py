@@ -5,6 +5,7 @@ from __future__ import annotations
 import torch
 
 from posefix import skeletons
+from posefix.validate import check_fps
 
 
 class ZeroVelocity:
@@ -15,7 +16,7 @@ class ZeroVelocity:
 
     def __init__(self, skeleton: str = "cmu25", fps: float = 25.0):
         skeletons.get(skeleton)
-        self.skeleton, self.fps = skeleton, float(fps)
+        self.skeleton, self.fps = skeleton, check_fps(fps)
 
     def predict(self, observed: torch.Tensor, horizon: int) -> torch.Tensor:
         return observed[:, -1:].expand(-1, horizon, -1, -1).clone()
@@ -29,7 +30,7 @@ class ConstantVelocity:
 
     def __init__(self, skeleton: str = "cmu25", fps: float = 25.0):
         skeletons.get(skeleton)
-        self.skeleton, self.fps = skeleton, float(fps)
+        self.skeleton, self.fps = skeleton, check_fps(fps)
 
     def predict(self, observed: torch.Tensor, horizon: int) -> torch.Tensor:
         last, velocity = observed[:, -1:], observed[:, -1:] - observed[:, -2:-1]

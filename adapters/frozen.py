@@ -12,11 +12,13 @@ from __future__ import annotations
 
 from contextlib import contextmanager, nullcontext
 
+import numpy as np
 import torch
 
 from posefix import skeletons
 from posefix.errors import PosefixInputError
 from posefix.skeletons import CMU_CODE_UNIT_MM
+from posefix.validate import check_fps
 
 
 def literature_units_and_rate(skeleton: str) -> tuple[float, float]:
@@ -94,7 +96,9 @@ class FrozenModuleAdapter:
         self.model = model
         self.skeleton = skeleton
         self.mm_per_unit = float(mm_per_unit or default_unit)
-        self.fps = float(fps or default_fps)
+        if not (np.isfinite(self.mm_per_unit) and self.mm_per_unit > 0):
+            raise PosefixInputError(f"mm_per_unit must be a positive number, got {mm_per_unit!r}")
+        self.fps = check_fps(fps if fps is not None else default_fps)
         self.map_cuda = bool(map_cuda)
         expected = 3 * skel.num_joints
         if in_features is not None and in_features != expected:

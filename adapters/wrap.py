@@ -8,6 +8,7 @@ import torch
 
 from posefix import skeletons
 from posefix.errors import PosefixInputError
+from posefix.validate import check_count, check_fps
 
 
 class CallablePredictor:
@@ -20,10 +21,9 @@ class CallablePredictor:
                  observed_frames: int = 1, name: str | None = None):
         if not callable(fn):
             raise PosefixInputError(f"CallablePredictor needs a callable, got {type(fn).__name__}")
-        if observed_frames < 1:
-            raise PosefixInputError(f"observed_frames must be at least 1, got {observed_frames}")
         skeletons.get(skeleton)
-        self.fn, self.skeleton, self.fps, self.observed_frames = fn, skeleton, float(fps), int(observed_frames)
+        self.fn, self.skeleton, self.fps = fn, skeleton, check_fps(fps)
+        self.observed_frames = check_count(observed_frames, "observed_frames")
         self.name = name or getattr(fn, "__name__", "callable")
 
     def predict(self, observed: torch.Tensor, horizon: int) -> torch.Tensor:
