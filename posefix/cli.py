@@ -246,6 +246,8 @@ def bench(
     json_path: Optional[Path] = typer.Option(None, "--json", help="Also write every record as JSON here."),
     quick: bool = typer.Option(False, "--quick", help="Every 5th window only: a smoke test in under a minute."),
     seed: int = typer.Option(0, min=0, max=SEED_MAX, help="Seed of the corruptions."),
+    rate: list[float] = typer.Option([25.0, 60.0, 120.0], help="With --task repair: also score the P1 windows read at "
+                                     "this frame rate (the same 2 s windows, more frames); repeat the option."),
     corruption: Optional[list[str]] = typer.Option(None, help="With repair/forecast/pipeline: only this corruption "
                                                    "(repeat the option; default: every pattern of PROTOCOLS.md; leg-arm-mirrored and "
                                                    "structured-leg-mirrored hide the other side of the body)."),
@@ -267,12 +269,20 @@ def bench(
         if task == Task.repair:
             from posefix.bench.repair import run_repair_bench
 
+            from posefix.bench.protocols import p1_windows
+            from posefix.validate import check_fps
+
             methods = {"linear-interp": LinearInterpolation(), "pca": PCACompletion()}
             if repairer is not None:
                 methods["repairer"] = repairer
-            bar = progress.add_task("repair", total=len(patterns) * len(methods))
-            records = run_repair_bench(windows, methods, patterns=patterns, samples=samples, steps=steps, seed=seed,
-                                       on_progress=lambda: progress.advance(bar))
+            rates = list(dict.fromkeys(check_fps(r, "--rate") for r in rate))
+            bar = progress.add_task("repair", total=len(patterns) * len(methods) * len(rates))
+            records = []
+            for fps in rates:
+                at_rate = windows if fps == windows.fps else p1_windows(data, task="repair", quick=quick, fps=fps)
+                records += run_repair_bench(at_rate, methods, patterns=patterns, samples=samples, steps=steps, seed=seed,
+                                            on_progress=lambda: progress.advance(bar),
+                                            suffix="" if fps == windows.fps else f" @ {fps:g} fps")
             tables = report.repair_tables(records)
         elif task in (Task.forecast, Task.pipeline):
             from posefix.adapters import ConstantVelocity, ZeroVelocity, load_predictor

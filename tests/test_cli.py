@@ -97,6 +97,7 @@ def test_bench_quick_repair_and_forecast(tmp_path):
               "--json", json_path)
     assert out.returncode == 0, out.stderr
     assert "linear-interp" in out.stdout and "missing-frames" in out.stdout
+    assert "linear-interp @ 60 fps" in out.stdout and "pca @ 120 fps" in out.stdout  # the same windows at other rates
     import json
 
     records = json.loads(json_path.read_text())

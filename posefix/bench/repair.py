@@ -41,9 +41,10 @@ def run_repair_bench(
     samples: int = 5,
     steps: int | None = None,
     on_progress=None,
+    suffix: str = "",
 ) -> list[Record]:
     """Records of r-ADE (missing joints; over all frames and in the last frame only) and, for noisy patterns,
-    the error on observed joints before/after."""
+    the error on observed joints before/after. ``suffix`` is appended to every method's name (a rate, say)."""
     clean = windows.windows
     records: list[Record] = []
     common = dict(n_windows=len(clean), task="repair", protocol=windows.protocol)
@@ -55,11 +56,11 @@ def run_repair_bench(
         last_missing[:, -1] = missing[:, -1]
         noisy = pattern in NOISY_PATTERNS
         if noisy:
-            records.append(Record("input (no repair)", pattern, "observed error", _mean_error(np.nan_to_num(observed), clean, mask), seconds=0.0, **common))
+            records.append(Record(f"input (no repair){suffix}", pattern, "observed error", _mean_error(np.nan_to_num(observed), clean, mask), seconds=0.0, **common))
         for name, method in methods.items():
-            runs = [(name, False)]
+            runs = [(f"{name}{suffix}", False)]
             if noisy and method.denoises:
-                runs.append((f"{name} (denoise)", True))
+                runs.append((f"{name} (denoise){suffix}", True))
             for label, denoise in runs:
                 options = {key: value for key, value in (("samples", samples), ("steps", steps), ("denoise", denoise))
                            if key in method.options}

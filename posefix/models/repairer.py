@@ -69,6 +69,8 @@ class RepairerConfig(DiffusionModelConfig):
                                   "interpolated between its own until it is at least fps (Repairer.upsampling)")
     max_rate_ratio: float = Field(1.667, ge=1, description="input at up to this multiple of fps is repaired at its own "
                                   "rate, frame for frame; faster input in interleaved phases (Repairer.rate_phases)")
+    bridge_seconds: float = Field(0.12, ge=0, description="input faster than max_rate_ratio: gaps between observations "
+                                  "at most this long are linearly interpolated and kept (at least one phase frame)")
     min_seen_fraction: float = Field(0.2, ge=0, le=1, description="a window in which fewer of its frames observe anything "
                                      "takes linear interpolation across the gap instead of the network's repair")
     end_correction: EndCorrectionConfig | None = Field(None, description="a linear correction of the missing joints in "
@@ -166,8 +168,9 @@ class Repairer(ConditionalDenoiser, RepairStage):
         The network works on frames, not seconds, and was trained on motion played at several speeds, so
         input from ``min_rate_ratio`` to ``max_rate_ratio`` times the model's rate is repaired as it is,
         every observation used exactly (resampling would drop those between the model's frames). Faster
-        input is split into k phases (frames p, p + k, ...) no faster than that, each repaired on its own,
-        its gaps of at most k frames bridged by the other phases' observations (``bridge_short_gaps``).
+        input is split into k phases (frames p, p + k, ...) no faster than that, each repaired on its own
+        after the gaps of at most ``bridge_seconds`` (and at least k frames) are bridged by linear
+        interpolation across all phases' observations (``bridge_short_gaps``).
         """
         return max(1, int(np.ceil(fps / (self.config.max_rate_ratio * self.config.fps) - 1e-9)))
 
@@ -296,9 +299,10 @@ class Repairer(ConditionalDenoiser, RepairStage):
         known = observed
         phases = self.rate_phases(fps) if self.upsampling(fps) == 1 else 1
         if phases > 1:
-            # What lies within one phase frame of an observation is known better from it than from the network:
-            # it is bridged, then kept like an observation.
-            bridged = [bridge_short_gaps(values[b], observed[b], trust[b], max_gap=phases, hold_ends=phases - 1)
+            # Short gaps are known better from the observations around them than from the network at these
+            # rates: they are bridged, then kept like observations.
+            gap = max(phases, int(fps * self.config.bridge_seconds + 1e-9))
+            bridged = [bridge_short_gaps(values[b], observed[b], trust[b], max_gap=gap, hold_ends=phases - 1)
                        for b in range(len(values))]
             values, known, trust = (np.stack(parts) for parts in zip(*bridged))
             conf = None if conf is None else trust
