@@ -25,6 +25,7 @@ class PipelineResult:
     refined: np.ndarray | None  # the refine stage's output
     uncertainty: np.ndarray | None = None  # per repaired joint, mm, when the repair stage gives one
     timings: dict[str, float] = field(default_factory=dict)  # seconds per stage
+    refined_samples: np.ndarray | None = None  # (S, ...) the samples of a stochastic refine stage
 
     @property
     def final(self) -> np.ndarray | None:
@@ -95,7 +96,7 @@ class Pipeline:
             conf = None if conf is None else conf[None]
         timings: dict[str, float] = {}
         uncertainty = None
-        forecast = refined = None
+        forecast = refined = refined_samples = None
         if self.pre is not None:
             start = time.perf_counter()
             result = self.pre.repair(values, observed, confidence=conf, fps=rate, seed=seed)
@@ -128,13 +129,15 @@ class Pipeline:
                 timings["predictor"] = time.perf_counter() - start
             if self.post is not None:
                 start = time.perf_counter()
-                refined = np.asarray(self.post.refine_batch(repaired, forecast), dtype=np.float32)
+                out = self.post.refine(repaired, forecast, fps=rate, seed=seed)
+                refined, refined_samples = np.asarray(out.positions, dtype=np.float32), out.samples
                 check_output(refined, type(self.post).__name__, forecast.shape)
                 timings["post"] = time.perf_counter() - start
         unbatch = (lambda a: None if a is None else a[0]) if single else (lambda a: a)
         return PipelineResult(
             repaired=unbatch(repaired), mask=unbatch(observed), forecast=unbatch(forecast), refined=unbatch(refined),
             uncertainty=unbatch(uncertainty), timings=timings,
+            refined_samples=None if refined_samples is None else (refined_samples[:, 0] if single else refined_samples),
         )
 
     def _check_rate(self, fps) -> float | None:

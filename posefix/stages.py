@@ -55,6 +55,12 @@ class RepairStage(ABC):
             takes = f"; it takes {', '.join(self.options)}" if self.options else ""
             raise PosefixInputError(f"{type(self).__name__} has no option {', '.join(map(repr, unknown))}{takes}")
 
+    def check_rate(self, fps) -> None:
+        """A stage made for one rate (``fps`` set) refuses input at another."""
+        if fps is not None and self.fps is not None and abs(check_fps(fps) - float(self.fps)) > 1e-6:
+            raise PosefixInputError(f"{type(self).__name__} works at {self.fps:g} fps, the input is at {fps:g} fps; "
+                                    "resample it first (posefix.io.resample)")
+
     def repair(self, positions, mask=None, *, confidence=None, fps=None, seed=None, **options) -> RepairResult:
         """Repair (T, J, 3) or (B, T, J, 3) positions; with no mask, NaN marks missing joints.
 
@@ -63,11 +69,7 @@ class RepairStage(ABC):
         (a deterministic one has none to fix).
         """
         self.check_options(options)
-        if fps is not None:
-            rate = check_fps(fps)
-            if self.fps is not None and abs(rate - float(self.fps)) > 1e-6:
-                raise PosefixInputError(f"{type(self).__name__} works at {self.fps:g} fps, the input is at {rate:g} fps; "
-                                        "resample it first (posefix.io.resample)")
+        self.check_rate(fps)
         check_seed(seed)
         values = check_positions(positions, self.skeleton, min_frames=2)
         single = values.ndim == 3
@@ -78,7 +80,7 @@ class RepairStage(ABC):
             conf = None if conf is None else conf[None]
         if not observed.any(axis=(1, 2)).all():
             raise PosefixInputError("a sequence has every joint missing in every frame; there is nothing to repair from")
-        result = self.repair_batch(values, observed, conf)
+        result = self.repair_batch(values, observed, conf, **options)  # a stage that declares options takes them here
         check_output(result.positions, type(self).__name__, values.shape)
         if single:
             result = RepairResult(
@@ -89,16 +91,50 @@ class RepairStage(ABC):
         return result
 
 
+@dataclass
+class RefineResult:
+    """``positions`` (B, H, J, 3) mm: the refined forecast (the mean of the samples of a stochastic stage);
+    ``samples`` (S, B, H, J, 3) when the stage is stochastic."""
+
+    positions: np.ndarray
+    samples: np.ndarray | None = None
+
+
 class RefineStage(ABC):
-    """Base of every ``post`` stage."""
+    """Base of every ``post`` stage. Subclasses implement ``refine_batch`` (or override ``refine`` whole).
+
+    Every stage has the same entry, ``refine(observed, forecast, *, fps=None, seed=None, **options)``, and
+    declares ``stochastic`` and ``options`` as a repair stage does.
+    """
 
     name: str = "refine"
     skeleton: str | None = None
     fps: float | None = None
+    stochastic: bool = False
+    options: tuple[str, ...] = ()
 
     @abstractmethod
     def refine_batch(self, observed: np.ndarray, forecast: np.ndarray) -> np.ndarray:
         """observed (B, O, J, 3) complete, forecast (B, H, J, 3) -> refined (B, H, J, 3)."""
+
+    check_options = RepairStage.check_options
+    check_rate = RepairStage.check_rate
+
+    def refine(self, observed, forecast, *, fps=None, seed=None, **options) -> RefineResult:
+        """Refine ``forecast`` (B, H, J, 3) given the complete ``observed`` frames (B, O, J, 3), mm; (T, J, 3) too."""
+        self.check_options(options)
+        self.check_rate(fps)
+        check_seed(seed)
+        obs = check_positions(observed, self.skeleton, allow_nan=False, name="observed")
+        fut = check_positions(forecast, self.skeleton, allow_nan=False, name="forecast")
+        single = obs.ndim == 3
+        if single != (fut.ndim == 3) or len(obs) != len(fut):
+            raise PosefixInputError(f"observed {obs.shape} and forecast {fut.shape} must hold the same sequences")
+        if single:
+            obs, fut = obs[None], fut[None]
+        refined = np.asarray(self.refine_batch(obs, fut), dtype=np.float32)
+        check_output(refined, type(self).__name__, fut.shape)
+        return RefineResult(refined[0] if single else refined)
 
 
 @runtime_checkable

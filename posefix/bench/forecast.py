@@ -14,21 +14,16 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import torch
 
 from posefix.bench.protocols import WindowSet
 from posefix.bench.records import Record
 from posefix.bench.repair import corrupt_windows
 from posefix.corrupt import PATTERNS
 from posefix.metrics import HORIZON_MS, mpjpe_at
+from posefix.pipeline import Pipeline
 from posefix.stages import Predictor, RepairStage
 
 REFINED_WITH = "repairer"  # the repair stage the Pre+Post rows use
-
-
-def _forecast(predictor: Predictor, past: np.ndarray, horizon: int) -> np.ndarray:
-    context = torch.from_numpy(np.ascontiguousarray(past[:, -predictor.observed_frames:], dtype=np.float32))
-    return predictor.predict(context, horizon).detach().cpu().numpy()
 
 
 def _oracle(samples: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -78,13 +73,15 @@ def run_forecast_bench(
     horizon = windows.future
 
     def predict_all(condition: str, prefix: str, observed: np.ndarray, repair_seconds: float, refine: bool) -> None:
+        # The code users run: a Pipeline of the predictor (and the Refiner) on the repaired observation.
         for name, predictor in predictors.items():
-            forecast, seconds = _timed(_forecast, predictor, observed, horizon)
-            stages = {"pre": repair_seconds, "predictor": seconds} if prefix else {"predictor": seconds}
-            scorer.add(condition, f"{prefix}{name}", forecast, stages)
+            out = Pipeline(predictor=predictor)(observed, horizon=horizon, fps=windows.fps, seed=seed)
+            stages = {"pre": repair_seconds, "predictor": out.timings["predictor"]} if prefix else {"predictor": out.timings["predictor"]}
+            scorer.add(condition, f"{prefix}{name}", out.forecast, stages)
             if refine and refiner is not None:
-                refined, post = _timed(refiner.refine, observed, forecast, seed=seed)
-                scorer.add(condition, f"{prefix}{name} + refiner", refined.positions, {**stages, "post": post}, refined.samples)
+                both = Pipeline(predictor=predictor, post=refiner)(observed, horizon=horizon, fps=windows.fps, seed=seed)
+                scorer.add(condition, f"{prefix}{name} + refiner", both.refined, {**stages, "post": both.timings["post"]},
+                           both.refined_samples)
 
     def run_tcd(condition: str, label: str, observed: np.ndarray, mask, repair_seconds: float) -> None:
         out, seconds = _timed(tcd.forecast, observed, mask, horizon=horizon, seed=seed)
@@ -101,10 +98,11 @@ def run_forecast_bench(
         if tcd is not None:
             run_tcd(pattern, "tcd (reads the corrupted input)", observed, mask, 0.0)
         for repair_name, repair in repairs.items():
-            result, seconds = _timed(repair.repair, observed, mask, fps=windows.fps, seed=seed)
-            predict_all(pattern, f"{repair_name} + ", result.positions, seconds, refine=repair_name == REFINED_WITH)
+            result = Pipeline(pre=repair)(observed, mask, fps=windows.fps, seed=seed)
+            seconds = result.timings["pre"]
+            predict_all(pattern, f"{repair_name} + ", result.repaired, seconds, refine=repair_name == REFINED_WITH)
             if tcd is not None and repair_name == REFINED_WITH:
-                run_tcd(pattern, f"{repair_name} + tcd", result.positions, None, seconds)
+                run_tcd(pattern, f"{repair_name} + tcd", result.repaired, None, seconds)
         if on_progress:
             on_progress()
     return scorer.records

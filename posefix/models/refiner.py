@@ -12,8 +12,6 @@ one as a hint; small strengths stay close to it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field
@@ -21,8 +19,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from posefix.diffusion import NetworkConfig, build_network, make_sampler
 from posefix.errors import PosefixInputError
 from posefix.models.conditional import ConditionalDenoiser, DiffusionModelConfig
-from posefix.stages import RefineStage
-from posefix.validate import check_positions
+from posefix.stages import RefineResult, RefineStage
+from posefix.validate import check_count, check_output, check_positions, check_seed
 
 
 class RefinerNormalisation(BaseModel):
@@ -44,14 +42,6 @@ class RefinerConfig(DiffusionModelConfig):
     forecasts: list[str] = Field(default_factory=list, description="the forecasts it was trained to refine")
 
 
-@dataclass
-class RefineResult:
-    """``positions`` (B, H, J, 3) mm: the mean of the samples; ``samples`` (S, B, H, J, 3)."""
-
-    positions: np.ndarray
-    samples: np.ndarray
-
-
 class Refiner(ConditionalDenoiser, RefineStage):
     """Refine a frozen predictor's forecast; the ``post`` stage of ``Pipeline``.
 
@@ -60,6 +50,8 @@ class Refiner(ConditionalDenoiser, RefineStage):
     """
 
     name = "refiner"
+    stochastic = True
+    options = ("strength", "steps", "samples")
 
     def __init__(self, config: RefinerConfig, network: torch.nn.Module | None = None):
         self.config = config
@@ -110,11 +102,15 @@ class Refiner(ConditionalDenoiser, RefineStage):
         return future.reshape((samples,) + forecast.shape)
 
     # --- public API ---
-    def refine(self, observed, forecast, *, strength: float | None = None, steps: int | None = None,
-               samples: int | None = None, seed: int | None = None) -> RefineResult:
+    def refine(self, observed, forecast, *, fps: float | None = None, seed: int | None = None,
+               strength: float | None = None, steps: int | None = None, samples: int | None = None,
+               **unknown) -> RefineResult:
         """Refine ``forecast`` (B, H, J, 3) given the complete ``observed`` frames (B, O, J, 3), mm,
-        at the model's frame rate; (T, J, 3) arrays work too. Forecasts longer than the model's
-        horizon are refined a chunk at a time, each conditioned on the frames before it."""
+        at the model's frame rate (``fps``, when given, must be it); (T, J, 3) arrays work too. Forecasts
+        longer than the model's horizon are refined a chunk at a time, each conditioned on the frames before it."""
+        self.check_options(unknown)
+        self.check_rate(fps)
+        seed = check_seed(seed)
         obs = check_positions(observed, self.skeleton, allow_nan=False, name="observed")
         fut = check_positions(forecast, self.skeleton, allow_nan=False, name="forecast")
         single = obs.ndim == 3
@@ -125,14 +121,12 @@ class Refiner(ConditionalDenoiser, RefineStage):
         if len(obs) != len(fut):
             raise PosefixInputError(f"observed has {len(obs)} sequences but forecast has {len(fut)}")
         strength = self.config.default_strength if strength is None else float(strength)
-        steps = self.config.default_steps if steps is None else int(steps)
-        samples = self.config.default_samples if samples is None else int(samples)
+        steps = self.config.default_steps if steps is None else check_count(steps, "steps")
+        samples = self.config.default_samples if samples is None else check_count(samples, "samples")
         if not 0.0 < strength <= 1.0:
             raise PosefixInputError(f"strength must be in (0, 1], got {strength}")
-        if not 1 <= steps <= self.config.diffusion_steps:
+        if steps > self.config.diffusion_steps:
             raise PosefixInputError(f"steps must be between 1 and {self.config.diffusion_steps}, got {steps}")
-        if samples < 1:
-            raise PosefixInputError(f"samples must be at least 1, got {samples}")
         generator = torch.Generator().manual_seed(seed) if seed is not None else None
         context = _last_frames(obs, self.config.observed)
         pieces = []
@@ -144,6 +138,7 @@ class Refiner(ConditionalDenoiser, RefineStage):
             pieces.append(draws)
             context = _last_frames(np.concatenate([context, draws.mean(axis=0)], axis=1), self.config.observed)
         draws = np.concatenate(pieces, axis=2).astype(np.float32)
+        check_output(draws, "the Refiner")
         result = RefineResult(positions=draws.mean(axis=0), samples=draws)
         return RefineResult(result.positions[0], result.samples[:, 0]) if single else result
 

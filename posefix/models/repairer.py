@@ -250,9 +250,10 @@ class Repairer(ConditionalDenoiser, RepairStage):
         """Repair (T, J, 3) or (B, T, J, 3) positions in mm (numpy or torch).
 
         Values under a False ``mask`` are ignored and may be NaN; with no mask,
-        NaN marks missing joints. ``fps`` (default: the model's) is the input's rate:
-        up to ``max_rate_ratio`` times the model's it is repaired frame for frame, faster
-        in interleaved phases (``rate_phases``); no observation is dropped. ``steps`` picks the sampler (the schedule length:
+        NaN marks missing joints. ``fps`` (default: the model's) is the input's rate: within
+        ``min_rate_ratio`` to ``max_rate_ratio`` times the model's it is repaired frame for frame,
+        faster in interleaved phases (``rate_phases``), slower upsampled (``upsampling``); no
+        observation is dropped. ``steps`` picks the sampler (the schedule length:
         DDPM; fewer: DDIM), ``samples`` how many samples are averaged (the
         uncertainty is their spread). ``denoise`` lets observed joints move;
         a ``confidence`` in [0, 1] per joint blends observation and model.
