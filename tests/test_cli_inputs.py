@@ -1,7 +1,7 @@
 """Bad input through the command line, in-process: exit 2 with one line that says what is wrong, input intact."""
 
+import errno
 import json
-import os
 import shutil
 import sys
 import zipfile
@@ -98,16 +98,17 @@ def test_bad_input_exits_2_with_a_one_line_reason(capsys, files, data_root, args
     assert {path: path.read_bytes() for path in before} == before
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
-def test_a_read_only_output_folder_is_a_clear_error(capsys, files):
-    locked = files["tmp"] / "locked"
-    locked.mkdir()
-    locked.chmod(0o500)
-    try:
-        code, _, err = cli(capsys, "repair", files["occluded"], "--method", "linear", "-o", locked / "out.npz")
-    finally:
-        locked.chmod(0o700)
-    assert code == 2 and "cannot write" in err and "Traceback" not in err
+@pytest.mark.parametrize(("where", "error", "message"), [
+    ("tempfile.mkstemp", OSError(errno.EROFS, "Read-only file system"), "cannot write in"),
+    ("numpy.savez", OSError(errno.ENOSPC, "No space left on device"), "No space left on device); nothing was written"),
+])
+def test_an_unwritable_or_full_disk_is_a_clear_error_and_leaves_nothing(capsys, files, tmp_path, where, error, message):
+    # Simulated: the tests may run as root, who can write into read-only folders.
+    target = tmp_path / "out.npz"
+    with mock.patch(where, side_effect=error):
+        code, _, err = cli(capsys, "repair", files["occluded"], "--method", "linear", "-o", target)
+    assert code == 2 and message in err and "Traceback" not in err, err
+    assert not target.exists() and not list(tmp_path.glob(".out.npz.*"))
 
 
 def test_a_file_without_rate_or_skeleton_works_with_the_options(capsys, files, tmp_path):
