@@ -315,13 +315,15 @@ class Repairer(ConditionalDenoiser, RepairStage):
         keep = (keep * known)[..., None]
         clean_values = np.nan_to_num(values)
         repaired = keep * clean_values + (1 - keep) * repaired
-        draws = keep * clean_values + (1 - keep) * draws
+        # In place from here on: the samples are the one array that grows with the length.
+        draws *= 1 - keep
+        draws += keep * clean_values
         if keep_lengths and self.config.rigid is not None:
             lengths = np.where(stretched[:, None], self.config.rigid.reference_lengths, lengths)
             exact = exact & ~stretched[:, None, None]
             projected = enforce_rigid_lengths(repaired, 1 - keep[..., 0], self.config.rigid, lengths=lengths, anchors=exact,
                                               spheres=spheres | stretched[:, None])
-            draws = draws + (projected - repaired)[None]  # every sample moves with the mean: the spread is unchanged
+            draws += (projected - repaired)[None]  # every sample moves with the mean: the spread is unchanged
             repaired = projected
         exact_input = ~noisy
         if (self.end_correction is not None and fps == self.config.fps and exact_input.any()
@@ -332,9 +334,10 @@ class Repairer(ConditionalDenoiser, RepairStage):
             repaired[exact_input, -frames:] += shift
             draws[:, exact_input, -frames:] += shift[None]
         check_output(repaired, "the Repairer")
-        spread = np.sqrt(draws.var(axis=0).sum(axis=-1)) if samples > 1 else np.zeros(observed.shape, np.float32)
+        spread = _spread(draws)
         spread = np.where(keep[..., 0] >= 1, 0.0, spread)  # joints kept exactly have no spread (not rounding noise)
-        result = RepairResult(positions=repaired.astype(np.float32), uncertainty=spread.astype(np.float32), samples=draws.astype(np.float32))
+        result = RepairResult(positions=repaired.astype(np.float32), uncertainty=spread.astype(np.float32),
+                              samples=draws.astype(np.float32, copy=False))
         if single:
             result = RepairResult(result.positions[0], result.uncertainty[0], result.samples[:, 0])
         return result
@@ -353,6 +356,8 @@ class Repairer(ConditionalDenoiser, RepairStage):
                                           generator)[:, :, ::up]
         fallback = interpolate_missing(values, observed).astype(np.float32)
         phases = self.rate_phases(fps)
+        if phases == 1:
+            return self._repair_frames(values, observed, conf, noisy, fallback, steps, samples, generator)
         out = np.empty((samples,) + values.shape, np.float32)
         for p in range(min(phases, values.shape[1])):
             out[:, :, p::phases] = self._repair_frames(values[:, p::phases], observed[:, p::phases], conf[:, p::phases],
@@ -405,7 +410,8 @@ class Repairer(ConditionalDenoiser, RepairStage):
                 draws = np.where(unseen[None, :, None, :, None], interpolated, draws)
             for j, (b, s) in enumerate(chunk):
                 total[:, b, s:s + window] += draws[:, j] * ramp[None, :, None, None]
-        return (total / weight[None, None, :, None, None])[:, :, pad:]
+        total /= weight[None, None, :, None, None]
+        return total[:, :, pad:]
 
     def _interpolated_windows(self, fallback, mask, samples, generator) -> np.ndarray:
         """(N, W, J, 3) interpolated windows -> samples (S, N, W, J, 3) whose mean is the interpolation."""
@@ -415,6 +421,15 @@ class Repairer(ConditionalDenoiser, RepairStage):
         noise = torch.randn((samples,) + fallback.shape, generator=generator).numpy()
         noise -= noise.mean(axis=0, keepdims=True)
         return (fallback[None] + scale[None] * noise).astype(np.float32)
+
+
+def _spread(draws: np.ndarray) -> np.ndarray:
+    """(S, B, T, J, 3) samples -> (B, T, J) their spread in mm, one sample at a time (no second copy of them)."""
+    mean = draws.mean(axis=0)
+    total = np.zeros(mean.shape[:-1], np.float64)
+    for sample in draws:
+        total += ((sample - mean) ** 2).sum(axis=-1)
+    return np.sqrt(total / len(draws)).astype(np.float32)
 
 
 def upsample(values: np.ndarray, mask: np.ndarray, confidence: np.ndarray, factor: int):
