@@ -228,6 +228,7 @@ class Task(str, Enum):
     forecast = "forecast"
     pipeline = "pipeline"
     speed = "speed"
+    long = "long"
 
 
 @app.command()
@@ -235,7 +236,8 @@ def bench(
     protocol: str = typer.Option("cmu25@25fps", help="Benchmark protocol (see PROTOCOLS.md): cmu25@25fps."),
     task: Task = typer.Option(Task.repair, help="repair: r-ADE per corruption; forecast: MPJPE per horizon of every "
                               "predictor and TCD, raw / repaired / repaired and refined; pipeline: the same for one "
-                              "--predictor; speed: repair timings versus steps."),
+                              "--predictor; speed: repair timings versus steps; long: time and peak memory of one "
+                              "repair against the sequence's length (--length)."),
     predictor: str = typer.Option("mlp", help="With --task pipeline: zero-velocity, constant-velocity, mlp, tcd or MODULE:FACTORY."),
     data: Optional[Path] = typer.Option(None, help="CMU-Mocap folder with test/ (default ../shared/data/cmu_mocap)."),
     model: str = typer.Option("cmu25", help="Repairer to evaluate beside the baselines ('none' for baselines only)."),
@@ -246,6 +248,8 @@ def bench(
     json_path: Optional[Path] = typer.Option(None, "--json", help="Also write every record as JSON here."),
     quick: bool = typer.Option(False, "--quick", help="Every 5th window only: a smoke test in under a minute."),
     seed: int = typer.Option(0, min=0, max=SEED_MAX, help="Seed of the corruptions."),
+    length: list[int] = typer.Option([1000, 10000, 100000], min=2, help="With --task long: frames of the repaired sequence; "
+                                     "repeat the option (1000000 takes about 15 minutes on 2 cores)."),
     rate: list[float] = typer.Option([25.0, 60.0, 120.0], help="With --task repair: also score the P1 windows read at "
                                      "this frame rate (the same 2 s windows, more frames); repeat the option."),
     corruption: Optional[list[str]] = typer.Option(None, help="With repair/forecast/pipeline: only this corruption "
@@ -262,6 +266,19 @@ def bench(
     from posefix.corrupt import PATTERNS, check_patterns
 
     patterns = check_patterns(corruption) if corruption else list(PATTERNS)
+    if task == Task.long:
+        from posefix.bench.long import run_long_bench
+
+        if model == "none":
+            raise PosefixInputError("--task long times a Repairer beside linear interpolation; pass --model")
+        with Progress(console=err_console, transient=True) as progress:
+            bar = progress.add_task("long sequences", total=2 * len(length))
+            records = run_long_bench(length, model=model, data=data, on_progress=lambda: progress.advance(bar))
+        console.print(report.long_table(records))
+        if json_path:
+            write_json(records, json_path)
+            console.print(f"wrote {len(records)} records to {json_path}")
+        return
     windows = protocol_windows(protocol, data, task="repair" if task in (Task.repair, Task.speed) else "forecast", quick=quick)
     repairer = None if model == "none" else _repair_stage(RepairMethod.repairer, model)
     console.print(f"{protocol}: {len(windows.windows)} test windows{' (quick subset)' if quick else ''}")

@@ -119,3 +119,15 @@ def test_bench_runs_only_the_chosen_corruptions_and_names_unknown_ones(tmp_path)
     out = run("bench", "--task", "repair", "--quick", "--model", "none", "--corruption", "leg-only")
     assert out.returncode != 0
     assert "unknown corruption leg-only" in out.stderr and "random-joints-0.4" in out.stderr
+
+
+def test_bench_long_times_one_repair_per_length_beside_linear_interpolation(tmp_path):
+    json_path = tmp_path / "long.json"
+    out = run("bench", "--task", "long", "--length", "120", "--length", "600", "--json", json_path)
+    assert out.returncode == 0, out.stderr
+    import json
+
+    records = json.loads(json_path.read_text())
+    assert {(r["method"], r["corruption"]) for r in records} == {
+        (m, f"{n} frames") for m in ("linear-interp", "repairer") for n in (120, 600)}
+    assert all(r["value"] >= 0 for r in records) and "peak MB above start" in out.stdout

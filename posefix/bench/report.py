@@ -45,3 +45,11 @@ def speed_tables(records: list[Record]) -> list[Table]:
             f"{r.method}: {reference[0] / r.value:.0f}x" for r in records
             if r.metric == "ms/window @ batch 1" and not r.method.startswith("reference"))
     return [table]
+
+
+def long_table(records: list[Record]) -> Table:
+    rows = [Record(f"{r.method}: {r.corruption}", r.corruption, r.metric, r.value, r.n_windows, r.seconds) for r in records]
+    table = pivot_table(rows, "one repair of a long sequence (20% of joints missing, 2 threads)", rows="method",
+                        columns="metric", fmt="{:.2f}")
+    table.caption = "peak MB above start: the process's memory high-water mark during the repair, above what it held before"
+    return table
