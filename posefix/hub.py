@@ -28,13 +28,10 @@ CARD = "CARD.md"
 
 
 def _model_classes():
-    from posefix.models.forecaster import ForecasterConfig, MLPForecaster
-    from posefix.models.refiner import Refiner, RefinerConfig
-    from posefix.models.repairer import FORMAT_VERSION, Repairer, RepairerConfig
-    from posefix.models.tcd import TCD, TCDConfig
+    # Every model class registers itself when posefix is imported (posefix.models.base).
+    from posefix.models.base import FORMAT_VERSION, REGISTRY
 
-    return {"repairer": (Repairer, RepairerConfig), "forecaster": (MLPForecaster, ForecasterConfig),
-            "refiner": (Refiner, RefinerConfig), "tcd": (TCD, TCDConfig)}, FORMAT_VERSION
+    return REGISTRY, FORMAT_VERSION
 
 
 def pretrained_root() -> Path:
@@ -78,18 +75,13 @@ def _storage_dtype(tensor: torch.Tensor) -> torch.Tensor:
     return tensor.half() if tensor.is_floating_point() else tensor
 
 
-def weight_parts(model) -> dict[str, torch.nn.Module]:
-    """The modules whose tensors a model folder holds, by name prefix ("" for the network)."""
-    return model.weight_parts() if hasattr(model, "weight_parts") else {"": model.network}
-
-
 def save_pretrained(model, path: str | os.PathLike, card: str | None = None) -> Path:
     """Write weights, config (with the weights' sha256) and card into ``path``."""
     path = Path(path)
     path.mkdir(parents=True, exist_ok=True)
     # Half precision halves the shipped file; loading casts back to the network's dtype.
     state = {prefix + k: _storage_dtype(v.detach().contiguous().cpu())
-             for prefix, module in weight_parts(model).items() for k, v in module.state_dict().items()}
+             for prefix, module in model.weight_parts().items() for k, v in module.state_dict().items()}
     atomic_write(path / WEIGHTS, lambda tmp: save_file(state, tmp))
     model.config = model.config.model_copy(update={"weights_sha256": sha256_of(path / WEIGHTS)})
     atomic_write(path / CONFIG, lambda tmp: Path(tmp).write_text(model.config.model_dump_json(indent=1) + "\n"))
@@ -115,6 +107,8 @@ def load_config(folder: Path, expected_kind: str):
     kind = raw.get("kind")
     if kind != expected_kind:
         raise PosefixWeightsError(f"{config_path}: this folder holds a {kind!r}, not a {expected_kind!r}")
+    if kind not in classes:
+        raise PosefixWeightsError(f"{config_path}: unknown model kind {kind!r}; this posefix knows {', '.join(classes)}")
     model_class, config_class = classes[kind]
     try:
         return model_class, config_class.model_validate(raw)
@@ -137,7 +131,7 @@ def load_pretrained(name_or_path: str | os.PathLike, expected_kind: str, verify:
     except (SafetensorError, OSError, ValueError) as exc:
         raise PosefixWeightsError(f"{weights}: not a readable safetensors file ({exc})") from None
     model = model_class(config)
-    parts = weight_parts(model)
+    parts = model.weight_parts()
     # Longest prefix first, so that the network's unprefixed names take what no other part claims.
     prefixes = sorted(parts, key=len, reverse=True)
     owner = {k: next(p for p in prefixes if k.startswith(p)) for k in state}

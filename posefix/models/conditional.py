@@ -12,8 +12,8 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 
 from posefix.diffusion import CosineSchedule
+from posefix.models.base import FORMAT_VERSION
 
-FORMAT_VERSION = 1
 
 
 class DiffusionModelConfig(BaseModel):

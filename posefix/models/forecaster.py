@@ -19,8 +19,8 @@ from torch import nn
 
 from posefix import skeletons
 from posefix.errors import PosefixInputError
+from posefix.models.base import FORMAT_VERSION, PretrainedModel
 
-FORMAT_VERSION = 1
 
 
 def dct_matrix(n: int) -> torch.Tensor:
@@ -77,7 +77,7 @@ class DCTMLPNetwork(nn.Module):
         return self.head(self.blocks(coefficients).transpose(1, 2)).transpose(1, 2)
 
 
-class MLPForecaster:
+class MLPForecaster(PretrainedModel, kind="forecaster", config=ForecasterConfig):
     """A ``Predictor``: reads the last ``observed`` frames, forecasts ``future`` at a time."""
 
     name = "mlp"
@@ -88,16 +88,7 @@ class MLPForecaster:
         self.network = network if network is not None else DCTMLPNetwork(config)
         self.network.eval()
 
-    @classmethod
-    def from_pretrained(cls, name_or_path: str = "cmu25", **kwargs) -> "MLPForecaster":
-        from posefix.hub import load_pretrained
 
-        return load_pretrained(name_or_path, expected_kind="forecaster", **kwargs)
-
-    def save_pretrained(self, path, card: str | None = None):
-        from posefix.hub import save_pretrained
-
-        return save_pretrained(self, path, card=card)
 
     def forward_offsets(self, observed: torch.Tensor) -> torch.Tensor:
         """(B, O, J, 3) mm -> (B, future, J, 3) mm, differentiable (for training)."""

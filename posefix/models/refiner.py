@@ -18,6 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from posefix.diffusion import NetworkConfig, build_network, make_sampler
 from posefix.errors import PosefixInputError
+from posefix.models.base import PretrainedModel
 from posefix.models.conditional import ConditionalDenoiser, DiffusionModelConfig
 from posefix.stages import RefineResult, RefineStage
 from posefix.validate import check_count, check_output, check_positions, check_seed
@@ -42,7 +43,7 @@ class RefinerConfig(DiffusionModelConfig):
     forecasts: list[str] = Field(default_factory=list, description="the forecasts it was trained to refine")
 
 
-class Refiner(ConditionalDenoiser, RefineStage):
+class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner", config=RefinerConfig):
     """Refine a frozen predictor's forecast; the ``post`` stage of ``Pipeline``.
 
     >>> refiner = Refiner.from_pretrained("cmu25")
@@ -63,16 +64,7 @@ class Refiner(ConditionalDenoiser, RefineStage):
         scale[config.observed:] = config.normalisation.residual_scale_by_horizon
         self._scale = torch.from_numpy(scale)[None, :, None, None]  # (1, W, 1, 1) mm
 
-    @classmethod
-    def from_pretrained(cls, name_or_path: str = "cmu25", **kwargs) -> "Refiner":
-        from posefix.hub import load_pretrained
 
-        return load_pretrained(name_or_path, expected_kind="refiner", **kwargs)
-
-    def save_pretrained(self, path, card: str | None = None):
-        from posefix.hub import save_pretrained
-
-        return save_pretrained(self, path, card=card)
 
     # --- the conditioning window (shared with training) ---
     def window_condition(self, observed: torch.Tensor, forecast: torch.Tensor):

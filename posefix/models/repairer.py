@@ -20,7 +20,8 @@ from posefix import skeletons
 from posefix.baselines import first_guess, interpolate_missing, interpolation_span
 from posefix.diffusion import NetworkConfig, build_network, make_sampler
 from posefix.errors import PosefixInputError
-from posefix.models.conditional import FORMAT_VERSION, ConditionalDenoiser, DiffusionModelConfig
+from posefix.models.base import PretrainedModel
+from posefix.models.conditional import ConditionalDenoiser, DiffusionModelConfig
 from posefix.models.end_correction import EndCorrection, EndCorrectionConfig
 from posefix.rigid import RigidLengths, enforce_rigid_lengths, guess_on_rigid_lengths, measured_lengths
 from posefix.skeletons import LIMBS
@@ -92,7 +93,7 @@ class RepairerConfig(DiffusionModelConfig):
         return limbs
 
 
-class Repairer(ConditionalDenoiser, RepairStage):
+class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer", config=RepairerConfig):
     """Fill missing (and optionally clean noisy) joints of an observed sequence.
 
     >>> repairer = Repairer.from_pretrained("cmu25")
@@ -125,16 +126,7 @@ class Repairer(ConditionalDenoiser, RepairStage):
         return parts
 
     # --- loading and saving live in posefix.hub; these are the conventional names ---
-    @classmethod
-    def from_pretrained(cls, name_or_path: str, **kwargs) -> "Repairer":
-        from posefix.hub import load_pretrained
 
-        return load_pretrained(name_or_path, expected_kind="repairer", **kwargs)
-
-    def save_pretrained(self, path, card: str | None = None):
-        from posefix.hub import save_pretrained
-
-        return save_pretrained(self, path, card=card)
 
     def first_guess(self, values: np.ndarray, mask: np.ndarray, noisy: np.ndarray | None = None) -> np.ndarray:
         """Linear interpolation of the observed joints of (N, W, J, 3); the gaps at the window's ends and a

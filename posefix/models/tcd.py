@@ -22,7 +22,7 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 
 from posefix.errors import PosefixInputError
-from posefix.models.conditional import FORMAT_VERSION
+from posefix.models.base import FORMAT_VERSION, PretrainedModel
 from posefix.models.refiner import Refiner, RefinerConfig
 from posefix.models.repairer import Repairer, RepairerConfig
 from posefix.validate import check_mask, check_positions
@@ -55,7 +55,7 @@ class ForecastResult:
     repaired: np.ndarray
 
 
-class TCD:
+class TCD(PretrainedModel, kind="tcd", config=TCDConfig):
     """A ``Predictor`` (``predict``) and, with masks and samples, ``forecast``.
 
     >>> tcd = TCD.from_pretrained("cmu25")
@@ -74,16 +74,7 @@ class TCD:
         # One module holding both blocks, so the weights live in one safetensors file.
         self.network = torch.nn.ModuleDict({"short": self.short.network, "long": self.long.network})
 
-    @classmethod
-    def from_pretrained(cls, name_or_path: str = "cmu25", **kwargs) -> "TCD":
-        from posefix.hub import load_pretrained
 
-        return load_pretrained(name_or_path, expected_kind="tcd", **kwargs)
-
-    def save_pretrained(self, path, card: str | None = None):
-        from posefix.hub import save_pretrained
-
-        return save_pretrained(self, path, card=card)
 
     def forecast(self, observed, mask=None, *, horizon: int = 25, samples: int | None = None, steps: int | None = None,
                  seed: int | None = None) -> ForecastResult:
