@@ -233,16 +233,21 @@ class Task(str, Enum):
 
 @app.command()
 def bench(
-    protocol: str = typer.Option("cmu25@25fps", help="Benchmark protocol (see PROTOCOLS.md): cmu25@25fps."),
+    protocol: str = typer.Option("cmu25@25fps", help="Benchmark protocol: cmu25@25fps (CMU test split, true mm and time), "
+                                 "h36m22@25fps (Human3.6M Setting-B: S5, 256 windows an action, 50 + 25 frames, MPJPE over "
+                                 "32 joints, published rows beside) or h36m17@25fps (Setting-C: 25 + 25 frames, 17 joints)."),
     task: Task = typer.Option(Task.repair, help="repair: r-ADE per corruption; forecast: MPJPE per horizon of every "
                               "predictor and TCD, raw / repaired / repaired and refined; pipeline: the same for one "
                               "--predictor; speed: repair timings versus steps; long: time and peak memory of one "
                               "repair against the sequence's length (--length)."),
     predictor: str = typer.Option("mlp", help="With --task pipeline: zero-velocity, constant-velocity, mlp, tcd or MODULE:FACTORY."),
     data: Optional[Path] = typer.Option(None, help="CMU-Mocap folder with test/ (default ../shared/data/cmu_mocap)."),
-    model: str = typer.Option("cmu25", help="Repairer to evaluate beside the baselines ('none' for baselines only)."),
-    refiner: str = typer.Option("cmu25", help="With forecast/pipeline: the Refiner behind each predictor ('none' to skip)."),
-    tcd: str = typer.Option("cmu25", help="With --task forecast: the TCD forecaster to evaluate ('none' to skip)."),
+    model: Optional[str] = typer.Option(None, help="Repairer to evaluate beside the baselines (default: the shipped one "
+                                        "for the protocol's skeleton, if any; 'none' for baselines only)."),
+    refiner: Optional[str] = typer.Option(None, help="With forecast/pipeline: the Refiner behind each predictor (default: "
+                                          "the shipped one for the skeleton, if any; 'none' to skip)."),
+    tcd: Optional[str] = typer.Option(None, help="With --task forecast: the TCD forecaster to evaluate (default: the "
+                                      "shipped one for the skeleton, if any; 'none' to skip)."),
     samples: int = typer.Option(5, help="Repairer samples: deployable = their mean; the oracle row picks the best."),
     steps: Optional[int] = typer.Option(None, help="Repairer sampler steps (default: the model's)."),
     json_path: Optional[Path] = typer.Option(None, "--json", help="Also write every record as JSON here."),
@@ -269,6 +274,7 @@ def bench(
     if task == Task.long:
         from posefix.bench.long import run_long_bench
 
+        model = model or "cmu25"
         if model == "none":
             raise PosefixInputError("--task long times a Repairer beside linear interpolation; pass --model")
         with Progress(console=err_console, transient=True) as progress:
@@ -280,8 +286,11 @@ def bench(
             console.print(f"wrote {len(records)} records to {json_path}")
         return
     windows = protocol_windows(protocol, data, task="repair" if task in (Task.repair, Task.speed) else "forecast", quick=quick)
+    model, refiner, tcd = (_shipped_or(choice, kind, windows.skeleton)
+                           for choice, kind in ((model, "repairer"), (refiner, "refiner"), (tcd, "tcd")))
     repairer = None if model == "none" else _repair_stage(RepairMethod.repairer, model)
-    console.print(f"{protocol}: {len(windows.windows)} test windows{' (quick subset)' if quick else ''}")
+    actions = f", {len(set(windows.groups))} actions: {', '.join(dict.fromkeys(windows.groups))}" if windows.groups is not None else ""
+    console.print(f"{protocol}: {len(windows.windows)} test windows{' (quick subset)' if quick else ''}{actions}")
     with Progress(console=err_console, transient=True) as progress:
         if task == Task.repair:
             from posefix.bench.repair import run_repair_bench
@@ -292,7 +301,8 @@ def bench(
             methods = {"linear-interp": LinearInterpolation(), "pca": PCACompletion()}
             if repairer is not None:
                 methods["repairer"] = repairer
-            rates = list(dict.fromkeys(check_fps(r, "--rate") for r in rate))
+            # Other rates re-read the P1 recordings; the Human3.6M protocols are scored at their own rate only.
+            rates = list(dict.fromkeys(check_fps(r, "--rate") for r in rate)) if protocol == "cmu25@25fps" else [windows.fps]
             bar = progress.add_task("repair", total=len(patterns) * len(methods) * len(rates))
             records = []
             for fps in rates:
@@ -310,8 +320,9 @@ def bench(
             post = None if refiner == "none" else Refiner.from_pretrained(refiner)
             forecaster = None
             if task == Task.forecast:
-                predictors = {"zero-velocity": ZeroVelocity(), "constant-velocity": ConstantVelocity(),
-                              "mlp": load_predictor("mlp")}
+                predictors = {"zero-velocity": ZeroVelocity(windows.skeleton), "constant-velocity": ConstantVelocity(windows.skeleton)}
+                if _shipped_or(None, "forecaster", windows.skeleton) != "none":
+                    predictors["mlp"] = load_predictor("mlp", skeleton=windows.skeleton, fps=windows.fps)
                 repairs = {ZeroFill.name: ZeroFill(), "linear-interp": LinearInterpolation(), "pca": PCACompletion()}
                 forecaster = None if tcd == "none" else TCD.from_pretrained(tcd)
             else:
@@ -343,6 +354,18 @@ def bench(
     if json_path:
         write_json(records, json_path)
         console.print(f"wrote {len(records)} records to {json_path}")
+
+
+def _shipped_or(choice: str | None, kind: str, skeleton: str) -> str:
+    """The model the user chose, else the shipped ``kind`` for ``skeleton``, else 'none' (said on the terminal)."""
+    if choice is not None:
+        return choice
+    from posefix.hub import available
+
+    if any(entry["kind"] == kind and entry["skeleton"] == skeleton for entry in available()):
+        return skeleton
+    err_console.print(f"no shipped {kind} for {skeleton}: its rows are left out", highlight=False)
+    return "none"
 
 
 @train_app.command("repairer")

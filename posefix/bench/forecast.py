@@ -15,11 +15,11 @@ import time
 
 import numpy as np
 
-from posefix.bench.protocols import WindowSet
+from posefix.bench.protocols import WindowSet, protocol_mpjpe
+from posefix.bench.published import published_rows
 from posefix.bench.records import Record
 from posefix.bench.repair import corrupt_windows
 from posefix.corrupt import PATTERNS
-from posefix.metrics import HORIZON_MS, mpjpe_at
 from posefix.pipeline import Pipeline
 from posefix.stages import Predictor, RepairStage
 
@@ -39,11 +39,11 @@ class _Scorer:
 
     def add(self, condition: str, label: str, forecast: np.ndarray, stages: dict[str, float], samples=None) -> None:
         w = self.windows
-        for ms, value in mpjpe_at(forecast, w.target, w.fps, HORIZON_MS).items():
+        for ms, value in protocol_mpjpe(w, forecast).items():
             self.records.append(Record(label, condition, f"{ms} ms", value, seconds=sum(stages.values()), **self.common))
         if samples is not None and len(samples) > 1:
             kind = f"oracle best-of-{len(samples)}"
-            for ms, value in mpjpe_at(_oracle(samples, w.target), w.target, w.fps, HORIZON_MS).items():
+            for ms, value in protocol_mpjpe(w, _oracle(samples, w.target)).items():
                 self.records.append(Record(f"{label} {kind}", condition, f"{ms} ms", value, seconds=sum(stages.values()),
                                            kind=kind, **self.common))
         for stage, seconds in stages.items():
@@ -89,6 +89,10 @@ def run_forecast_bench(
         scorer.add(condition, label, out.positions, stages, out.samples)
 
     predict_all("clean", "", windows.past, 0.0, refine=True)
+    if windows.groups is not None:
+        for label, kind, values in published_rows(windows.protocol, dict.fromkeys(windows.groups)):
+            scorer.records += [Record(label, "clean", f"{ms} ms", value, seconds=0.0, kind=kind, **scorer.common)
+                               for ms, value in values.items()]
     if tcd is not None:
         run_tcd("clean", "tcd", windows.past, None, 0.0)
     if on_progress:

@@ -6,10 +6,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from posefix import skeletons
 from posefix.errors import PosefixInputError
 from posefix.io.dataset import find_data_root, load_split, windows
+from posefix.metrics import HORIZON_MS, horizon_frames, literature_mpjpe_per_frame, mpjpe_at, mpjpe_per_frame
 
-PROTOCOLS = ("cmu25@25fps",)
+PROTOCOLS = ("cmu25@25fps", "h36m22@25fps", "h36m17@25fps")
 
 
 @dataclass
@@ -20,6 +22,8 @@ class WindowSet:
     fps: float
     skeleton: str
     windows: np.ndarray  # (N, observed + future, J, 3) mm
+    groups: np.ndarray | None = None  # (N,) the action of each window, where scores are averaged per action first
+    full: np.ndarray | None = None  # (N, observed + future, Jfull, 3): the whole skeleton, where the score pastes into it
 
     @property
     def past(self) -> np.ndarray:
@@ -49,7 +53,61 @@ def p1_windows(data=None, *, task: str, quick: bool = False, fps: float = 25.0) 
     return WindowSet(protocol, observed, future, fps, "cmu25", stack)
 
 
+def h36m_windows(data=None, *, protocol: str = "h36m22@25fps", quick: bool = False) -> WindowSet:
+    """The literature's Human3.6M test windows (Setting-B ``h36m22@25fps``: 50 observed + 25 future frames on 22
+    joints; Setting-C ``h36m17@25fps``: 25 + 25 on 17), as HRI's test loader draws them.
+
+    S5 at 25 Hz (every 2nd frame of the 50 Hz files, root displacement and rotation zeroed), for each action
+    with both sub-actions a fresh ``RandomState(1234567890)`` draws 128 times a start in each sub-action
+    (``randint(16, n - 150)``, sub-action 1 first); a window starts at ``i + 50 - observed``. ``quick`` keeps
+    every 4th window.
+    """
+    from posefix.io.dataset import find_h36m_root, h36m_actions_with_both
+    from posefix.io.expmap import read_expmap
+
+    observed, skeleton = {"h36m22@25fps": (50, "h36m22"), "h36m17@25fps": (25, "h36m17")}[protocol]
+    root = find_h36m_root(data)
+    actions = h36m_actions_with_both(root, "S5")
+    if not actions:
+        raise PosefixInputError(f"{root / 'S5'}: no action has both sub-actions; the protocol needs <action>_1/_2.txt")
+    keep = list(skeletons.get(skeleton).full_indices)
+    full, groups = [], []
+    for action in actions:
+        pair = [read_expmap(root / "S5" / f"{action}_{k}.txt", fps=25.0, skeleton="h36m32", format="h36m").positions
+                for k in (1, 2)]
+        rng = np.random.RandomState(1234567890)
+        for _ in range(128):
+            for motion in pair:
+                start = rng.randint(16, len(motion) - 150) + 50 - observed
+                full.append(motion[start:start + observed + 25])
+                groups.append(action)
+    full, groups = np.stack(full).astype(np.float32), np.array(groups)
+    if quick:
+        full, groups = full[::4], groups[::4]
+    return WindowSet(protocol, observed, 25, 25.0, skeleton, np.ascontiguousarray(full[:, :, keep]), groups, full)
+
+
 def protocol_windows(protocol: str, data=None, *, task: str, quick: bool = False) -> WindowSet:
-    if protocol != "cmu25@25fps":
+    if protocol not in PROTOCOLS:
         raise PosefixInputError(f"unknown protocol {protocol!r}; available: {', '.join(PROTOCOLS)}")
+    if protocol.startswith("h36m"):
+        return h36m_windows(data, protocol=protocol, quick=quick)
     return p1_windows(data, task=task, quick=quick)
+
+
+def protocol_mpjpe(windows: WindowSet, forecast: np.ndarray, horizons_ms=HORIZON_MS) -> dict[int, float]:
+    """The protocol's MPJPE per horizon: on cmu25@25fps over the windows; on Human3.6M per action, then the mean
+    of the actions, and for h36m22 over all 32 joints after pasting the forecast into the ground truth."""
+    if windows.groups is None:
+        return mpjpe_at(forecast, windows.target, windows.fps, horizons_ms)
+    frames = horizon_frames(windows.fps, horizons_ms)
+    per_action = []
+    for action in dict.fromkeys(windows.groups):
+        chosen = windows.groups == action
+        truth = windows.full[chosen, windows.observed:]
+        if windows.skeleton == "h36m22":
+            per_frame = literature_mpjpe_per_frame(forecast[chosen], truth, "h36m22")
+        else:
+            per_frame = mpjpe_per_frame(forecast[chosen], windows.target[chosen])
+        per_action.append([per_frame[f - 1] for f in frames])
+    return dict(zip(horizons_ms, np.mean(per_action, axis=0).tolist()))

@@ -64,3 +64,31 @@ def windows(sequences: list[Sequence], length: int, stride: int) -> np.ndarray:
     if not out:
         raise PosefixInputError(f"no sequence is long enough for a window of {length} frames")
     return np.stack(out).astype(np.float32)
+
+
+# --- Human3.6M (exp-map release, 50 Hz; users bring their own copy) ---
+
+H36M_ACTIONS = ("walking", "eating", "smoking", "discussion", "directions", "greeting", "phoning", "posing",
+                "purchases", "sitting", "sittingdown", "takingphoto", "waiting", "walkingdog", "walkingtogether")
+H36M_SPLITS = {"train": ("S1", "S6", "S7", "S8", "S9"), "validation": ("S11",), "test": ("S5",)}
+DEFAULT_H36M = Path("data") / "h36m"
+
+
+def find_h36m_root(data: str | os.PathLike | None = None, subjects=("S5",)) -> Path:
+    """The Human3.6M folder holding ``S<k>/<action>_<1|2>.txt``: ``data``, $POSEFIX_H36M, or ./data/h36m."""
+    candidates = [Path(data)] if data else []
+    if os.environ.get("POSEFIX_H36M"):
+        candidates.append(Path(os.environ["POSEFIX_H36M"]))
+    candidates.append(DEFAULT_H36M)
+    for root in candidates:
+        if all((root / s).is_dir() for s in subjects):
+            return root
+    raise PosefixInputError(
+        f"no Human3.6M exp-map files for {', '.join(subjects)} (looked in {', '.join(str(c) for c in candidates)}); "
+        "pass --data DIR with S5/walking_1.txt ..., or unpack the packed copy: ../shared/data/h36m/unpack.sh data/h36m"
+    )
+
+
+def h36m_actions_with_both(root: Path, subject: str) -> list[str]:
+    """The actions of ``subject`` whose two sub-actions are both present (the protocols need both)."""
+    return [a for a in H36M_ACTIONS if all((root / subject / f"{a}_{k}.txt").is_file() for k in (1, 2))]

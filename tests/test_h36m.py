@@ -1,0 +1,70 @@
+"""Human3.6M protocols: the literature's windows exactly, checked against the published Zero-Velocity rows."""
+
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from posefix.adapters import ZeroVelocity
+from posefix.bench.forecast import run_forecast_bench
+from posefix.bench.protocols import h36m_windows, protocol_mpjpe
+from posefix.bench.published import HORIZONS, ZERO_VELOCITY
+from posefix.errors import PosefixInputError
+
+PACKED = Path(__file__).resolve().parents[2] / "shared" / "data" / "h36m"
+
+
+@pytest.fixture(scope="module")
+def h36m_root(tmp_path_factory):
+    if not (PACKED / "S5.tar.xz").is_file():
+        pytest.skip(f"no packed Human3.6M test subject at {PACKED}")
+    root = tmp_path_factory.mktemp("h36m")
+    subprocess.run(["bash", str(PACKED / "unpack.sh"), str(root), "S5"], check=True, capture_output=True)
+    return root
+
+
+@pytest.fixture(scope="module")
+def setting_b(h36m_root):
+    return h36m_windows(h36m_root, protocol="h36m22@25fps")
+
+
+def test_setting_b_has_256_windows_for_each_action_with_both_sub_actions(setting_b):
+    actions = list(dict.fromkeys(setting_b.groups))
+    assert actions == ["walking", "eating", "smoking", "greeting", "phoning", "posing", "purchases", "sitting",
+                       "takingphoto", "walkingdog", "walkingtogether"]
+    assert setting_b.windows.shape == (11 * 256, 75, 22, 3) and setting_b.full.shape == (11 * 256, 75, 32, 3)
+    assert all((setting_b.groups == a).sum() == 256 for a in actions)
+
+
+@pytest.mark.parametrize("action", ["walking", "eating", "smoking", "greeting", "phoning", "posing", "purchases",
+                                    "sitting", "takingphoto", "walkingdog", "walkingtogether"])
+def test_zero_velocity_equals_the_published_row_of_every_action(setting_b, action):
+    chosen = setting_b.groups == action
+    subset = type(setting_b)(setting_b.protocol, 50, 25, 25.0, "h36m22", setting_b.windows[chosen],
+                             setting_b.groups[chosen], setting_b.full[chosen])
+    forecast = np.repeat(subset.past[:, -1:], 25, axis=1)
+    ours = protocol_mpjpe(subset, forecast, HORIZONS)
+    np.testing.assert_allclose([ours[ms] for ms in HORIZONS], ZERO_VELOCITY[action], atol=0.051)
+
+
+def test_the_benchmark_scores_the_protocol_and_sets_the_published_rows_beside(setting_b):
+    quick = type(setting_b)(setting_b.protocol, 50, 25, 25.0, "h36m22", setting_b.windows[::8], setting_b.groups[::8],
+                            setting_b.full[::8])
+    records = run_forecast_bench(quick, {"zero-velocity": ZeroVelocity("h36m22")}, {}, patterns=[])
+    published = [r for r in records if r.kind.startswith("published")]
+    assert {r.method.split(" (")[0] for r in published} == {"published: zero-velocity", "published: HRI",
+                                                             "published: PGBIG", "published: DePOSit TCD oracle best-of-5"}
+    oracle = [r for r in published if "oracle" in r.method]
+    assert oracle and all(r.kind == "published oracle best-of-5" for r in oracle)
+
+
+def test_setting_c_reads_25_frames_later_on_17_joints(h36m_root, setting_b):
+    setting_c = h36m_windows(h36m_root, protocol="h36m17@25fps")
+    assert setting_c.windows.shape == (11 * 256, 50, 17, 3) and setting_c.observed == 25
+    np.testing.assert_array_equal(setting_c.full, setting_b.full[:, 25:])
+
+
+def test_a_folder_without_the_test_subject_says_how_to_get_it(tmp_path):
+    with pytest.raises(PosefixInputError, match="unpack.sh"):
+        h36m_windows(tmp_path)
