@@ -68,3 +68,16 @@ def test_setting_c_reads_25_frames_later_on_17_joints(h36m_root, setting_b):
 def test_a_folder_without_the_test_subject_says_how_to_get_it(tmp_path):
     with pytest.raises(PosefixInputError, match="unpack.sh"):
         h36m_windows(tmp_path)
+
+
+def test_setting_c_repair_windows_reproduce_the_reference_linear_interpolation(h36m_root):
+    from posefix.baselines import LinearInterpolation
+    from posefix.bench.protocols import protocol_windows
+    from posefix.bench.repair import run_repair_bench
+
+    windows = protocol_windows("h36m17@25fps", h36m_root, task="repair", quick=True)  # every 4th: 704 windows
+    assert windows.windows.shape == (704, 25, 17, 3)
+    patterns = ["random-joints-0.1", "random-joints-0.2", "random-joints-0.3", "random-joints-0.4"]
+    records = run_repair_bench(windows, {"linear-interp": LinearInterpolation()}, patterns=patterns)
+    ours = [next(r.value for r in records if r.corruption == p and r.metric == "r-ADE") for p in patterns]
+    np.testing.assert_allclose(ours, [3.1, 3.6, 4.3, 5.3], atol=0.2)  # PROTOCOLS.md, one random mask draw

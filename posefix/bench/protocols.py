@@ -91,7 +91,11 @@ def protocol_windows(protocol: str, data=None, *, task: str, quick: bool = False
     if protocol not in PROTOCOLS:
         raise PosefixInputError(f"unknown protocol {protocol!r}; available: {', '.join(PROTOCOLS)}")
     if protocol.startswith("h36m"):
-        return h36m_windows(data, protocol=protocol, quick=quick)
+        windows = h36m_windows(data, protocol=protocol, quick=quick)
+        if task == "repair":  # repair tasks use the observed frames only
+            return WindowSet(protocol, windows.observed, 0, windows.fps, windows.skeleton,
+                             np.ascontiguousarray(windows.past), windows.groups, windows.full[:, : windows.observed])
+        return windows
     return p1_windows(data, task=task, quick=quick)
 
 
