@@ -235,7 +235,8 @@ class Task(str, Enum):
 def bench(
     protocol: str = typer.Option("cmu25@25fps", help="Benchmark protocol: cmu25@25fps (CMU test split, true mm and time), "
                                  "h36m22@25fps (Human3.6M Setting-B: S5, 256 windows an action, 50 + 25 frames, MPJPE over "
-                                 "32 joints, published rows beside) or h36m17@25fps (Setting-C: 25 + 25 frames, 17 joints)."),
+                                 "32 joints, published rows beside), h36m17@25fps (Setting-C: 25 + 25 frames, 17 joints) or cmu-literature (CMU test files at 60 Hz, 10 + 25 "
+                                 "frames called 40 ms apart, code units, 38 joints: only to compare with published tables)."),
     task: Task = typer.Option(Task.repair, help="repair: r-ADE per corruption; forecast: MPJPE per horizon of every "
                               "predictor and TCD, raw / repaired / repaired and refined; pipeline: the same for one "
                               "--predictor; speed: repair timings versus steps; long: time and peak memory of one "
@@ -286,7 +287,7 @@ def bench(
             console.print(f"wrote {len(records)} records to {json_path}")
         return
     windows = protocol_windows(protocol, data, task="repair" if task in (Task.repair, Task.speed) else "forecast", quick=quick)
-    model, refiner, tcd = (_shipped_or(choice, kind, windows.skeleton)
+    model, refiner, tcd = (_shipped_or(choice, kind, windows.skeleton, windows.fps)
                            for choice, kind in ((model, "repairer"), (refiner, "refiner"), (tcd, "tcd")))
     repairer = None if model == "none" else _repair_stage(RepairMethod.repairer, model)
     actions = f", {len(set(windows.groups))} actions: {', '.join(dict.fromkeys(windows.groups))}" if windows.groups is not None else ""
@@ -320,8 +321,9 @@ def bench(
             post = None if refiner == "none" else Refiner.from_pretrained(refiner)
             forecaster = None
             if task == Task.forecast:
-                predictors = {"zero-velocity": ZeroVelocity(windows.skeleton), "constant-velocity": ConstantVelocity(windows.skeleton)}
-                if _shipped_or(None, "forecaster", windows.skeleton) != "none":
+                predictors = {"zero-velocity": ZeroVelocity(windows.skeleton, windows.fps),
+                              "constant-velocity": ConstantVelocity(windows.skeleton, windows.fps)}
+                if _shipped_or(None, "forecaster", windows.skeleton, windows.fps) != "none":
                     predictors["mlp"] = load_predictor("mlp", skeleton=windows.skeleton, fps=windows.fps)
                 repairs = {ZeroFill.name: ZeroFill(), "linear-interp": LinearInterpolation(), "pca": PCACompletion()}
                 forecaster = None if tcd == "none" else TCD.from_pretrained(tcd)
@@ -356,15 +358,15 @@ def bench(
         console.print(f"wrote {len(records)} records to {json_path}")
 
 
-def _shipped_or(choice: str | None, kind: str, skeleton: str) -> str:
-    """The model the user chose, else the shipped ``kind`` for ``skeleton``, else 'none' (said on the terminal)."""
+def _shipped_or(choice: str | None, kind: str, skeleton: str, fps: float) -> str:
+    """The model the user chose, else the shipped ``kind`` for ``skeleton`` at ``fps``, else 'none' (said on the terminal)."""
     if choice is not None:
         return choice
     from posefix.hub import available
 
-    if any(entry["kind"] == kind and entry["skeleton"] == skeleton for entry in available()):
+    if any(entry["kind"] == kind and entry["skeleton"] == skeleton and entry["fps"] == fps for entry in available()):
         return skeleton
-    err_console.print(f"no shipped {kind} for {skeleton}: its rows are left out", highlight=False)
+    err_console.print(f"no shipped {kind} for {skeleton} at {fps:g} fps: its rows are left out", highlight=False)
     return "none"
 
 

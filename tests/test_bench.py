@@ -35,3 +35,24 @@ def test_pca_at_least_as_good_as_reference(records, pattern):
 def test_forecast_windows_are_50_plus_25(data_root):
     windows = p1_windows(data_root, task="forecast")
     assert windows.past.shape[1:] == (50, 25, 3) and windows.target.shape[1:] == (25, 25, 3)
+
+
+def test_cmu_literature_windows_follow_the_papers_and_carry_the_published_pgbig_row(data_root):
+    import numpy as np
+
+    from posefix.adapters import ZeroVelocity
+    from posefix.bench.forecast import run_forecast_bench
+    from posefix.bench.protocols import cmu_literature_windows
+    from posefix.skeletons import CMU_CODE_UNIT_MM
+
+    windows = cmu_literature_windows(data_root, quick=True)
+    assert windows.windows.shape[1:] == (35, 25, 3) and windows.full.shape[2] == 38 and windows.observed == 10
+    assert list(dict.fromkeys(windows.groups)) == ["basketball", "jumping", "running", "soccer", "walking", "washwindow"]
+    assert windows.fps == 60.0 and windows.horizon_fps == 25.0  # 60 Hz frames, called 40 ms apart as the papers do
+    walking = windows.windows[windows.groups == "walking"]
+    assert 1000 < np.ptp(walking[..., 1]) * CMU_CODE_UNIT_MM < 2500  # code units: a body's height is 1.2-2 m
+    records = run_forecast_bench(windows, {"zero-velocity": ZeroVelocity("cmu25", 60.0)}, {}, patterns=[])
+    published = {r.metric: r.value for r in records if r.kind == "published"}
+    assert published["1000 ms"] == pytest.approx(np.mean([84.1, 125.6, 51.7, 99.9, 33.9, 65.7]))
+    ours = {r.metric: r.value for r in records if r.method == "zero-velocity" and r.kind == "deployable"}
+    assert ours["80 ms"] < ours["1000 ms"] and published["1000 ms"] < ours["1000 ms"]

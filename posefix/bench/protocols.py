@@ -9,9 +9,10 @@ import numpy as np
 from posefix import skeletons
 from posefix.errors import PosefixInputError
 from posefix.io.dataset import find_data_root, load_split, windows
+from posefix.io.expmap import read_expmap
 from posefix.metrics import HORIZON_MS, horizon_frames, literature_mpjpe_per_frame, mpjpe_at, mpjpe_per_frame
 
-PROTOCOLS = ("cmu25@25fps", "h36m22@25fps", "h36m17@25fps")
+PROTOCOLS = ("cmu25@25fps", "h36m22@25fps", "h36m17@25fps", "cmu-literature")
 
 
 @dataclass
@@ -24,6 +25,7 @@ class WindowSet:
     windows: np.ndarray  # (N, observed + future, J, 3) mm
     groups: np.ndarray | None = None  # (N,) the action of each window, where scores are averaged per action first
     full: np.ndarray | None = None  # (N, observed + future, Jfull, 3): the whole skeleton, where the score pastes into it
+    horizon_fps: float | None = None  # the rate the horizons' names assume, where the literature's differs from fps
 
     @property
     def past(self) -> np.ndarray:
@@ -63,7 +65,6 @@ def h36m_windows(data=None, *, protocol: str = "h36m22@25fps", quick: bool = Fal
     every 4th window.
     """
     from posefix.io.dataset import find_h36m_root, h36m_actions_with_both
-    from posefix.io.expmap import read_expmap
 
     observed, skeleton = {"h36m22@25fps": (50, "h36m22"), "h36m17@25fps": (25, "h36m17")}[protocol]
     root = find_h36m_root(data)
@@ -87,9 +88,38 @@ def h36m_windows(data=None, *, protocol: str = "h36m22@25fps", quick: bool = Fal
     return WindowSet(protocol, observed, 25, 25.0, skeleton, np.ascontiguousarray(full[:, :, keep]), groups, full)
 
 
+CMU_LITERATURE_ACTIONS = ("basketball", "jumping", "running", "soccer", "walking", "washwindow")
+
+
+def cmu_literature_windows(data=None, *, quick: bool = False) -> WindowSet:
+    """Protocol P2 ``cmu-literature``, only to compare with published CMU tables: the test file of each action the
+    literature reports, 120 Hz down-sampled by 2, 10 observed + 25 future frames at stride 1, in the literature's
+    code units (0.806 mm), each frame called 40 ms as the papers do (``horizon_fps`` 25; the frames are 60 Hz)."""
+    root = find_data_root(data)
+    full, groups = [], []
+    for action in CMU_LITERATURE_ACTIONS:
+        for path in sorted((root / "test" / action).glob("*.txt")):
+            motion = read_expmap(path, fps=60.0, skeleton="cmu38", format="cmu").positions / skeletons.CMU_CODE_UNIT_MM
+            for start in range(0, len(motion) - 35 + 1):
+                full.append(motion[start:start + 35])
+                groups.append(action)
+    if not full:
+        raise PosefixInputError(f"{root / 'test'}: none of {', '.join(CMU_LITERATURE_ACTIONS)} has a test file")
+    full, groups = np.stack(full).astype(np.float32), np.array(groups)
+    if quick:
+        full, groups = full[::5], groups[::5]
+    keep = list(skeletons.get("cmu25").full_indices)
+    return WindowSet("cmu-literature", 10, 25, 60.0, "cmu25", np.ascontiguousarray(full[:, :, keep]), groups, full,
+                     horizon_fps=25.0)
+
+
 def protocol_windows(protocol: str, data=None, *, task: str, quick: bool = False) -> WindowSet:
     if protocol not in PROTOCOLS:
         raise PosefixInputError(f"unknown protocol {protocol!r}; available: {', '.join(PROTOCOLS)}")
+    if protocol == "cmu-literature":
+        if task == "repair":
+            raise PosefixInputError("cmu-literature is a forecasting protocol; repair on cmu25@25fps or h36m17@25fps")
+        return cmu_literature_windows(data, quick=quick)
     if protocol.startswith("h36m"):
         windows = h36m_windows(data, protocol=protocol, quick=quick)
         if task == "repair":  # repair tasks use the observed frames only
@@ -104,13 +134,13 @@ def protocol_mpjpe(windows: WindowSet, forecast: np.ndarray, horizons_ms=HORIZON
     of the actions, and for h36m22 over all 32 joints after pasting the forecast into the ground truth."""
     if windows.groups is None:
         return mpjpe_at(forecast, windows.target, windows.fps, horizons_ms)
-    frames = horizon_frames(windows.fps, horizons_ms)
+    frames = horizon_frames(windows.horizon_fps or windows.fps, horizons_ms)
     per_action = []
     for action in dict.fromkeys(windows.groups):
         chosen = windows.groups == action
         truth = windows.full[chosen, windows.observed:]
-        if windows.skeleton == "h36m22":
-            per_frame = literature_mpjpe_per_frame(forecast[chosen], truth, "h36m22")
+        if windows.full.shape[2] != windows.windows.shape[2] and windows.observed + windows.future == windows.full.shape[1]:
+            per_frame = literature_mpjpe_per_frame(forecast[chosen], truth, windows.skeleton)
         else:
             per_frame = mpjpe_per_frame(forecast[chosen], windows.target[chosen])
         per_action.append([per_frame[f - 1] for f in frames])

@@ -2,7 +2,8 @@
 
 MPJPE in mm at 80 / 320 / 560 / 720 / 880 / 1000 ms on Human3.6M, protocol ``h36m22@25fps`` (Setting-B,
 256 windows per action), from the DePOSit paper's appendix table (per action) and averaged here over the
-11 test actions this data covers. Figures marked oracle are the best of 5 samples, chosen with the truth.
+11 test actions this data covers; on CMU (``cmu-literature``) PGBIG's per-action table in code units.
+Figures marked oracle are the best of 5 samples, chosen with the truth.
 """
 
 from __future__ import annotations
@@ -32,11 +33,26 @@ ELEVEN_ACTIONS = {
 }
 
 
+# PGBIG on the CMU literature protocol (cmu-literature; code units, 38 joints), per action at
+# 80 / 160 / 320 / 400 / 560 / 1000 ms, from its paper's CMU table.
+CMU_HORIZONS = (80, 160, 320, 400, 560, 1000)
+CMU_PGBIG = {
+    "basketball": (9.5, 17.5, 35.3, 44.2, 59.4, 84.1), "jumping": (13.9, 27.8, 55.8, 69.0, 91.7, 125.6),
+    "soccer": (11.1, 20.6, 39.5, 48.7, 65.4, 99.9), "walking": (6.2, 10.3, 16.8, 19.8, 25.1, 33.9),
+    "washwindow": (4.6, 9.2, 20.9, 27.3, 39.7, 65.7), "running": (12.7, 23.2, 38.3, 42.2, 45.0, 51.7),
+}
+
+
 def published_rows(protocol: str, actions) -> list[tuple[str, str, dict[int, float]]]:
-    """(label, kind, {ms: mm}) rows for ``protocol`` over ``actions``; none for a protocol without published figures."""
+    """(label, kind, {ms: mm}) rows for ``protocol`` averaged over ``actions``; none where nothing is published."""
+    actions = list(actions)
+    if protocol == "cmu-literature":
+        if not all(a in CMU_PGBIG for a in actions):
+            return []
+        mean = np.mean([CMU_PGBIG[a] for a in actions], axis=0)
+        return [(f"published: PGBIG (its paper's CMU table, {len(actions)} actions)", "published", dict(zip(CMU_HORIZONS, mean)))]
     if protocol != "h36m22@25fps":
         return []
-    actions = list(actions)
     zero = np.mean([ZERO_VELOCITY[a] for a in actions], axis=0)
     rows = [(f"published: zero-velocity ({SOURCE}, {len(actions)} actions)", "published", dict(zip(HORIZONS, zero)))]
     if sorted(actions) == sorted(a for a in ZERO_VELOCITY if a not in ("discussion", "directions", "sittingdown", "waiting")):

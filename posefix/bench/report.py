@@ -29,7 +29,8 @@ def forecast_tables(records: list[Record], timing_conditions=("clean", "leg-arm"
     scores = [r for r in records if r.kind != "timing"]
     for condition in dict.fromkeys(r.corruption for r in scores):
         chosen = [r for r in scores if r.corruption == condition]
-        tables.append(pivot_table(chosen, f"MPJPE (mm), input: {condition}", rows="method", columns="metric"))
+        unit = "code units of 0.806 mm" if chosen[0].protocol == "cmu-literature" else "mm"
+        tables.append(pivot_table(chosen, f"MPJPE ({unit}), input: {condition}", rows="method", columns="metric"))
     timing = [Record(f"{r.corruption}: {r.method}", r.corruption, r.metric, r.value, r.n_windows, r.seconds)
               for r in records if r.kind == "timing" and r.corruption in timing_conditions]
     if timing:
