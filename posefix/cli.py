@@ -88,8 +88,12 @@ def convert(
 @app.command("corrupt")
 def corrupt_command(
     source: Path = typer.Argument(..., help="A complete .npz sequence."),
-    pattern: str = typer.Option(..., "--pattern", "-p", help="random-joints-P, leg-arm, structured-leg, missing-frames, gauss-SIGMA or estimator "
-                                 "(PROTOCOLS.md); leg-arm-mirrored and structured-leg-mirrored hide the other side."),
+    pattern: str = typer.Option(..., "--pattern", "-p", help="random-joints-P (each joint of each frame missing with "
+                                 "probability P), leg-arm (left-arm and right-leg joints missing with probability 0.4), "
+                                 "structured-leg (the right leg missing for 10 consecutive frames), missing-frames (20% of "
+                                 "the frames, consecutive), gauss-SIGMA (noise of SIGMA mm, half the leg joints missing) or "
+                                 "estimator (correlated noise of about 50 mm, outlier jumps, drop-outs); leg-arm-mirrored and "
+                                 "structured-leg-mirrored hide the other side."),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output .npz (default: SOURCE.corrupted.npz)."),
     seed: int = typer.Option(0, min=0, max=SEED_MAX, help="Seed of the random draws (0 or more)."),
     fps: Optional[float] = typer.Option(None, help=FPS_HELP),
@@ -259,7 +263,7 @@ def bench(
     rate: list[float] = typer.Option([25.0, 60.0, 120.0], help="With --task repair: also score the P1 windows read at "
                                      "this frame rate (the same 2 s windows, more frames); repeat the option."),
     corruption: Optional[list[str]] = typer.Option(None, help="With repair/forecast/pipeline: only this corruption "
-                                                   "(repeat the option; default: every pattern of PROTOCOLS.md; leg-arm-mirrored and "
+                                                   "(repeat the option; default: every benchmark pattern, see `posefix corrupt --help`; leg-arm-mirrored and "
                                                    "structured-leg-mirrored hide the other side of the body)."),
 ):
     """Run the fixed benchmark and print its tables (baselines beside every method)."""

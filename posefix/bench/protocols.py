@@ -1,4 +1,4 @@
-"""The fixed benchmark protocols of PROTOCOLS.md, as window sets."""
+"""The fixed benchmark protocols, as window sets: cmu25@25fps (P1), h36m22@25fps, h36m17@25fps and cmu-literature (P2)."""
 
 from __future__ import annotations
 
