@@ -239,8 +239,9 @@ class Task(str, Enum):
 def bench(
     protocol: str = typer.Option("cmu25@25fps", help="Benchmark protocol: cmu25@25fps (CMU test split, true mm and time), "
                                  "h36m22@25fps (Human3.6M Setting-B: S5, 256 windows an action, 50 + 25 frames, MPJPE over "
-                                 "32 joints, published rows beside), h36m17@25fps (Setting-C: 25 + 25 frames, 17 joints) or cmu-literature (CMU test files at 60 Hz, 10 + 25 "
-                                 "frames called 40 ms apart, code units, 38 joints: only to compare with published tables)."),
+                                 "32 joints, published rows beside), h36m17@25fps (Setting-C: 25 + 25 frames, 17 joints) "
+                                 "or cmu-literature (CMU test files at 60 Hz, 10 + 25 frames called 40 ms apart, code "
+                                 "units, 38 joints: only to compare with published tables)."),
     task: Task = typer.Option(Task.repair, help="repair: r-ADE per corruption; forecast: MPJPE per horizon of every "
                               "predictor and TCD, raw / repaired / repaired and refined; pipeline: the same for one "
                               "--predictor; speed: repair timings versus steps; long: time and peak memory of one "
@@ -259,11 +260,12 @@ def bench(
     quick: bool = typer.Option(False, "--quick", help="Every 5th window only: a smoke test in under a minute."),
     seed: int = typer.Option(0, min=0, max=SEED_MAX, help="Seed of the corruptions."),
     length: list[int] = typer.Option([1000, 10000, 100000], min=2, help="With --task long: frames of the repaired sequence; "
-                                     "repeat the option (1000000 takes about 15 minutes on 2 cores)."),
+                                     "repeat the option (1000000 took 24 minutes on 2 busy cores)."),
     rate: list[float] = typer.Option([25.0, 60.0, 120.0], help="With --task repair: also score the P1 windows read at "
                                      "this frame rate (the same 2 s windows, more frames); repeat the option."),
     corruption: Optional[list[str]] = typer.Option(None, help="With repair/forecast/pipeline: only this corruption "
-                                                   "(repeat the option; default: every benchmark pattern, see `posefix corrupt --help`; leg-arm-mirrored and "
+                                                   "(repeat the option; default: every benchmark pattern, see `posefix corrupt "
+                                                   "--help`; leg-arm-mirrored and "
                                                    "structured-leg-mirrored hide the other side of the body)."),
 ):
     """Run the fixed benchmark and print its tables (baselines beside every method)."""
