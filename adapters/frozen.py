@@ -55,8 +55,7 @@ def cuda_calls_to(device: torch.device | str):
     for a model on another one. Running such a forward inside ``cuda_calls_to(model_device(model))``
     keeps it on the model's device without editing the user's copy of the code; ``Tensor.cuda`` is
     restored on leaving. The replacement is process-wide while the block runs, so other threads
-    calling ``.cuda()`` meanwhile are mapped too. ``torch.zeros(..., device="cuda")`` and
-    ``Module.cuda()`` are not mapped.
+    calling ``.cuda()`` meanwhile are mapped too. Tensors created with ``device="cuda"`` are not.
 
     >>> with cuda_calls_to("cpu"):
     ...     out = hri_model(src, input_n=50, output_n=10, itera=3)
