@@ -76,6 +76,11 @@ def cuda_calls_to(device: torch.device | str):
             torch.Tensor.cuda = own
 
 
+def on_model_device(model: torch.nn.Module, map_cuda: bool = True):
+    """``cuda_calls_to`` the model's own device, or nothing when ``map_cuda`` is False."""
+    return cuda_calls_to(model_device(model)) if map_cuda else nullcontext()
+
+
 def model_device(model: torch.nn.Module) -> torch.device:
     parameter = next(model.parameters(), None)
     return parameter.device if parameter is not None else torch.device("cpu")
@@ -109,7 +114,7 @@ class FrozenModuleAdapter:
 
     def call_model(self, *args, **kwargs):
         """The wrapped model's forward: frozen, and with ``.cuda()`` calls on its device unless ``map_cuda=False``."""
-        with frozen(self.model), (cuda_calls_to(model_device(self.model)) if self.map_cuda else nullcontext()):
+        with frozen(self.model), on_model_device(self.model, self.map_cuda):
             return self.model(*args, **kwargs)
 
     def to_model(self, observed: torch.Tensor) -> torch.Tensor:

@@ -6,13 +6,11 @@
 
 from __future__ import annotations
 
-from contextlib import nullcontext
-
 import numpy as np
 import torch
 
 from posefix import skeletons
-from posefix.adapters.frozen import cuda_calls_to, literature_units_and_rate, model_device
+from posefix.adapters.frozen import literature_units_and_rate, on_model_device
 from posefix.adapters.hri import hri_forecast, hri_with_forecast
 from posefix.adapters.pgbig import pgbig_forecast
 from posefix.errors import PosefixInputError
@@ -99,7 +97,7 @@ class DropIn:
         else:
             input_n = getattr(self.model, "input_n", 10)
         src = self._repair(src, min(input_n, src.shape[1]))
-        with cuda_calls_to(model_device(self.model)) if self.map_cuda else nullcontext():
+        with on_model_device(self.model, self.map_cuda):
             out = self.model(src, *args, **kwargs)
         if self.post is not None:
             out = self._refine(src, out, input_n)
@@ -107,19 +105,19 @@ class DropIn:
 
     def _refine(self, src, out, input_n):
         f = src.shape[2]
-        unit, _ = self.units_and_rate(self._skeleton_for(f))
+        unit, fps = self.units_and_rate(self._skeleton_for(f))
         observed = self._to_mm(src[:, :input_n], unit)
+
+        def refined(forecast: torch.Tensor) -> torch.Tensor:
+            positions = self.post.refine(observed, self._to_mm(forecast, unit), fps=fps).positions / unit
+            return torch.from_numpy(np.asarray(positions, np.float32).reshape(forecast.shape))
+
         if self.kind == "pgbig":
-            output_n = out[0].shape[1] - input_n
-            forecast = self._to_mm(pgbig_forecast(out, input_n, output_n), unit)
-            refined = np.asarray(self.post.refine_batch(observed, forecast) / unit, np.float32)
             final = out[0].clone()
-            final[:, input_n:] = torch.from_numpy(refined.reshape(final.shape[0], -1, f)).to(final)
+            final[:, input_n:] = refined(pgbig_forecast(out, input_n, out[0].shape[1] - input_n)).to(final)
             return (final, *out[1:])
         kernel = getattr(self.model, "kernel_size", 10)
-        forecast = self._to_mm(hri_forecast(out, kernel), unit)
-        refined = np.asarray(self.post.refine_batch(observed, forecast) / unit, np.float32)
-        return hri_with_forecast(out, torch.from_numpy(refined.reshape(out.shape[0], -1, f)), kernel)
+        return hri_with_forecast(out, refined(hri_forecast(out, kernel)), kernel)
 
 
 def dropin(model: torch.nn.Module, kind: str, *, pre: RepairStage | None = None, post: RefineStage | None = None,

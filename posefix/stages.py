@@ -120,18 +120,24 @@ class RefineStage(ABC):
     check_options = RepairStage.check_options
     check_rate = RepairStage.check_rate
 
-    def refine(self, observed, forecast, *, fps=None, seed=None, **options) -> RefineResult:
-        """Refine ``forecast`` (B, H, J, 3) given the complete ``observed`` frames (B, O, J, 3), mm; (T, J, 3) too."""
+    def check_call(self, observed, forecast, fps, seed, options) -> tuple[np.ndarray, np.ndarray, bool, int | None]:
+        """What every ``refine`` checks first: options, rate and seed; observed and forecast as batches
+        (B, O, J, 3) / (B, H, J, 3), and whether they came as one sequence; returns them and the seed."""
         self.check_options(options)
         self.check_rate(fps)
-        check_seed(seed)
+        seed = check_seed(seed)
         obs = check_positions(observed, self.skeleton, allow_nan=False, name="observed")
         fut = check_positions(forecast, self.skeleton, allow_nan=False, name="forecast")
         single = obs.ndim == 3
-        if single != (fut.ndim == 3) or len(obs) != len(fut):
-            raise PosefixInputError(f"observed {obs.shape} and forecast {fut.shape} must hold the same sequences")
-        if single:
-            obs, fut = obs[None], fut[None]
+        if single != (fut.ndim == 3):
+            raise PosefixInputError(f"observed {obs.shape} and forecast {fut.shape} must both be batched or both not")
+        if len(obs) != len(fut) and not single:
+            raise PosefixInputError(f"observed has {len(obs)} sequences but forecast has {len(fut)}")
+        return (obs[None], fut[None], True, seed) if single else (obs, fut, False, seed)
+
+    def refine(self, observed, forecast, *, fps=None, seed=None, **options) -> RefineResult:
+        """Refine ``forecast`` (B, H, J, 3) given the complete ``observed`` frames (B, O, J, 3), mm; (T, J, 3) too."""
+        obs, fut, single, _ = self.check_call(observed, forecast, fps, seed, options)
         refined = np.asarray(self.refine_batch(obs, fut), dtype=np.float32)
         check_output(refined, type(self).__name__, fut.shape)
         return RefineResult(refined[0] if single else refined)

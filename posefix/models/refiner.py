@@ -21,7 +21,7 @@ from posefix.errors import PosefixInputError
 from posefix.models.base import PretrainedModel
 from posefix.models.conditional import ConditionalDenoiser, DiffusionModelConfig
 from posefix.stages import RefineResult, RefineStage
-from posefix.validate import check_count, check_output, check_positions, check_seed
+from posefix.validate import check_count, check_output
 
 
 class RefinerNormalisation(BaseModel):
@@ -100,18 +100,7 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
         """Refine ``forecast`` (B, H, J, 3) given the complete ``observed`` frames (B, O, J, 3), mm,
         at the model's frame rate (``fps``, when given, must be it); (T, J, 3) arrays work too. Forecasts
         longer than the model's horizon are refined a chunk at a time, each conditioned on the frames before it."""
-        self.check_options(unknown)
-        self.check_rate(fps)
-        seed = check_seed(seed)
-        obs = check_positions(observed, self.skeleton, allow_nan=False, name="observed")
-        fut = check_positions(forecast, self.skeleton, allow_nan=False, name="forecast")
-        single = obs.ndim == 3
-        if single != (fut.ndim == 3):
-            raise PosefixInputError(f"observed {obs.shape} and forecast {fut.shape} must both be batched or both not")
-        if single:
-            obs, fut = obs[None], fut[None]
-        if len(obs) != len(fut):
-            raise PosefixInputError(f"observed has {len(obs)} sequences but forecast has {len(fut)}")
+        obs, fut, single, seed = self.check_call(observed, forecast, fps, seed, unknown)
         strength = self.config.default_strength if strength is None else float(strength)
         steps = self.config.default_steps if steps is None else check_count(steps, "steps")
         samples = self.config.default_samples if samples is None else check_count(samples, "samples")
