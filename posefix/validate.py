@@ -80,14 +80,15 @@ def check_positions(
             "repair the sequence first (e.g. with a Repairer or LinearInterpolation)"
         )
     finite = out[np.isfinite(out)]
-    if finite.size and np.abs(finite).max() < _METRES_LIMIT and np.ptp(finite) > 0:
+    largest = float(np.abs(finite).max()) if finite.size else 0.0
+    if finite.size and largest < _METRES_LIMIT and np.ptp(finite) > 0:
         raise PosefixInputError(
-            f"{name} look like metres (largest |coordinate| is {np.abs(finite).max():.3g}); "
+            f"{name} look like metres (largest |coordinate| is {largest:.3g}); "
             "posefix works in millimetres: multiply by 1000"
         )
-    if finite.size and np.abs(finite).max() > _ABSURD_MM:
+    if largest > _ABSURD_MM:
         raise PosefixInputError(
-            f"{name} reach {np.abs(finite).max():.3g} mm from the origin, far beyond any body; "
+            f"{name} reach {largest:.3g} mm from the origin, far beyond any body; "
             "check the units and mark missing joints with NaN, not a huge value"
         )
     span = _largest_pose_span(out)

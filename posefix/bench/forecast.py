@@ -74,14 +74,14 @@ def run_forecast_bench(
 
     def predict_all(condition: str, prefix: str, observed: np.ndarray, repair_seconds: float, refine: bool) -> None:
         # The code users run: a Pipeline of the predictor (and the Refiner) on the repaired observation.
+        post = refiner if refine else None
         for name, predictor in predictors.items():
-            out = Pipeline(predictor=predictor)(observed, horizon=horizon, fps=windows.fps, seed=seed)
+            out = Pipeline(predictor=predictor, post=post)(observed, horizon=horizon, fps=windows.fps, seed=seed)
             stages = {"pre": repair_seconds, "predictor": out.timings["predictor"]} if prefix else {"predictor": out.timings["predictor"]}
             scorer.add(condition, f"{prefix}{name}", out.forecast, stages)
-            if refine and refiner is not None:
-                both = Pipeline(predictor=predictor, post=refiner)(observed, horizon=horizon, fps=windows.fps, seed=seed)
-                scorer.add(condition, f"{prefix}{name} + refiner", both.refined, {**stages, "post": both.timings["post"]},
-                           both.refined_samples)
+            if post is not None:
+                scorer.add(condition, f"{prefix}{name} + refiner", out.refined, {**stages, "post": out.timings["post"]},
+                           out.refined_samples)
 
     def run_tcd(condition: str, label: str, observed: np.ndarray, mask, repair_seconds: float) -> None:
         out, seconds = _timed(tcd.forecast, observed, mask, horizon=horizon, seed=seed)

@@ -12,6 +12,8 @@ below 1 lets them move).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
@@ -346,20 +348,22 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
             dense_values, dense_mask, dense_conf = (np.stack(parts) for parts in zip(*dense))
             return self._repair_sequences(dense_values, dense_mask, dense_conf, noisy, fps * up, steps, samples,
                                           generator)[:, :, ::up]
-        fallback = interpolate_missing(values, observed).astype(np.float32)
+        # Interpolation across whole gaps, made only if some window needs it (most inputs never do).
+        interpolated = functools.cache(lambda: interpolate_missing(values, observed).astype(np.float32))
         phases = self.rate_phases(fps)
         if phases == 1:
-            return self._repair_frames(values, observed, conf, noisy, fallback, steps, samples, generator)
+            return self._repair_frames(values, observed, conf, noisy, interpolated, steps, samples, generator)
         out = np.empty((samples,) + values.shape, np.float32)
         for p in range(min(phases, values.shape[1])):
             out[:, :, p::phases] = self._repair_frames(values[:, p::phases], observed[:, p::phases], conf[:, p::phases],
-                                                       noisy, fallback[:, p::phases], steps, samples, generator)
+                                                       noisy, lambda p=p: interpolated()[:, p::phases], steps, samples,
+                                                       generator)
         return out
 
-    def _repair_frames(self, values, observed, conf, noisy, fallback, steps, samples, generator) -> np.ndarray:
+    def _repair_frames(self, values, observed, conf, noisy, interpolated, steps, samples, generator) -> np.ndarray:
         """(B, T, J, 3) frame for frame -> samples (S, B, T, J, 3): one window padded in front, or windows
         overlapping by half blended with triangular weights, sampled in chunks of ``WINDOW_CHUNK`` so memory does
-        not grow with their number. A window that sees too little (``enough_seen``) takes ``fallback`` (linear
+        not grow with their number. A window that sees too little (``enough_seen``) takes ``interpolated()`` (linear
         interpolation across the gap, from the whole sequence), its samples spread by the correction size
         expected for a gap that long."""
         window, frames = self.config.window, values.shape[1]
@@ -369,7 +373,11 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
             values = np.concatenate([np.full(values.shape[:1] + (pad,) + values.shape[2:], np.nan, np.float32), values], axis=1)
             observed = np.concatenate([np.zeros(observed.shape[:1] + (pad,) + observed.shape[2:], bool), observed], axis=1)
             conf = np.concatenate([np.zeros(conf.shape[:1] + (pad,) + conf.shape[2:], np.float32), conf], axis=1)
-            fallback = np.concatenate([np.repeat(fallback[:, :1], pad, axis=1), fallback], axis=1)
+
+        @functools.cache
+        def fallback() -> np.ndarray:  # the interpolation, padded like the values
+            return np.concatenate([np.repeat(interpolated()[:, :1], pad, axis=1), interpolated()], axis=1)
+
         length = values.shape[1]
         starts = list(range(0, length - window + 1, window // 2))
         if starts[-1] != length - window:
@@ -393,13 +401,13 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
                 draws[:, seen] = self._sample_windows(cut(values)[seen], m[seen], cut(conf)[seen],
                                                       noisy[[b for b, _ in chunk]][seen], steps, samples, generator)
             if not seen.all():
-                draws[:, ~seen] = self._interpolated_windows(cut(fallback)[~seen], m[~seen], samples, generator)
+                draws[:, ~seen] = self._interpolated_windows(cut(fallback())[~seen], m[~seen], samples, generator)
             # A joint a window never sees is known to it only through the rest of the body; interpolation across
             # the whole gap, which sees the joint before and after the window, knows it better.
             unseen = ~m.any(axis=1)  # (N, J)
             if unseen[seen].any():
-                interpolated = self._interpolated_windows(cut(fallback), m, samples, generator)
-                draws = np.where(unseen[None, :, None, :, None], interpolated, draws)
+                across = self._interpolated_windows(cut(fallback()), m, samples, generator)
+                draws = np.where(unseen[None, :, None, :, None], across, draws)
             for j, (b, s) in enumerate(chunk):
                 total[:, b, s:s + window] += draws[:, j] * ramp[None, :, None, None]
         total /= weight[None, None, :, None, None]
