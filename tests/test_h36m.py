@@ -1,6 +1,7 @@
 """Human3.6M protocols: the literature's windows exactly, checked against the published Zero-Velocity rows."""
 
 import subprocess
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -41,16 +42,14 @@ def test_setting_b_has_256_windows_for_each_action_with_both_sub_actions(setting
                                     "sitting", "takingphoto", "walkingdog", "walkingtogether"])
 def test_zero_velocity_equals_the_published_row_of_every_action(setting_b, action):
     chosen = setting_b.groups == action
-    subset = type(setting_b)(setting_b.protocol, 50, 25, 25.0, "h36m22", setting_b.windows[chosen],
-                             setting_b.groups[chosen], setting_b.full[chosen])
+    subset = replace(setting_b, windows=setting_b.windows[chosen], groups=setting_b.groups[chosen], full=setting_b.full[chosen])
     forecast = np.repeat(subset.past[:, -1:], 25, axis=1)
     ours = protocol_mpjpe(subset, forecast, HORIZONS)
     np.testing.assert_allclose([ours[ms] for ms in HORIZONS], ZERO_VELOCITY[action], atol=0.051)
 
 
 def test_the_benchmark_scores_the_protocol_and_sets_the_published_rows_beside(setting_b):
-    quick = type(setting_b)(setting_b.protocol, 50, 25, 25.0, "h36m22", setting_b.windows[::8], setting_b.groups[::8],
-                            setting_b.full[::8])
+    quick = replace(setting_b, windows=setting_b.windows[::8], groups=setting_b.groups[::8], full=setting_b.full[::8])
     records = run_forecast_bench(quick, {"zero-velocity": ZeroVelocity("h36m22")}, {}, patterns=[])
     published = [r for r in records if r.kind.startswith("published")]
     assert {r.method.split(" (")[0] for r in published} == {"published: zero-velocity", "published: HRI",
@@ -81,3 +80,14 @@ def test_setting_c_repair_windows_reproduce_the_reference_linear_interpolation(h
     records = run_repair_bench(windows, {"linear-interp": LinearInterpolation()}, patterns=patterns)
     ours = [next(r.value for r in records if r.corruption == p and r.metric == "r-ADE") for p in patterns]
     np.testing.assert_allclose(ours, [3.1, 3.6, 4.3, 5.3], atol=0.2)  # PROTOCOLS.md, one random mask draw
+
+
+def test_setting_c_scores_its_17_joints_without_pasting(h36m_root):
+    from posefix.metrics import mpjpe_per_frame
+
+    setting_c = h36m_windows(h36m_root, protocol="h36m17@25fps")
+    forecast = np.repeat(setting_c.past[:, -1:], 25, axis=1)
+    walking = setting_c.groups == "walking"
+    subset = replace(setting_c, windows=setting_c.windows[walking], groups=setting_c.groups[walking], full=setting_c.full[walking])
+    ours = protocol_mpjpe(subset, forecast[walking], (1000,))
+    assert ours[1000] == pytest.approx(mpjpe_per_frame(forecast[walking], setting_c.target[walking])[-1])

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -26,6 +26,7 @@ class WindowSet:
     groups: np.ndarray | None = None  # (N,) the action of each window, where scores are averaged per action first
     full: np.ndarray | None = None  # (N, observed + future, Jfull, 3): the whole skeleton, where the score pastes into it
     horizon_fps: float | None = None  # the rate the horizons' names assume, where the literature's differs from fps
+    score_on_full: bool = False  # MPJPE over ``full`` after pasting the forecast into it (the literature's convention)
 
     @property
     def past(self) -> np.ndarray:
@@ -85,7 +86,8 @@ def h36m_windows(data=None, *, protocol: str = "h36m22@25fps", quick: bool = Fal
     full, groups = np.stack(full).astype(np.float32), np.array(groups)
     if quick:
         full, groups = full[::4], groups[::4]
-    return WindowSet(protocol, observed, 25, 25.0, skeleton, np.ascontiguousarray(full[:, :, keep]), groups, full)
+    return WindowSet(protocol, observed, 25, 25.0, skeleton, np.ascontiguousarray(full[:, :, keep]), groups, full,
+                     score_on_full=skeleton == "h36m22")
 
 
 CMU_LITERATURE_ACTIONS = ("basketball", "jumping", "running", "soccer", "walking", "washwindow")
@@ -110,7 +112,7 @@ def cmu_literature_windows(data=None, *, quick: bool = False) -> WindowSet:
         full, groups = full[::5], groups[::5]
     keep = list(skeletons.get("cmu25").full_indices)
     return WindowSet("cmu-literature", 10, 25, 60.0, "cmu25", np.ascontiguousarray(full[:, :, keep]), groups, full,
-                     horizon_fps=25.0)
+                     horizon_fps=25.0, score_on_full=True)
 
 
 def protocol_windows(protocol: str, data=None, *, task: str, quick: bool = False) -> WindowSet:
@@ -123,15 +125,15 @@ def protocol_windows(protocol: str, data=None, *, task: str, quick: bool = False
     if protocol.startswith("h36m"):
         windows = h36m_windows(data, protocol=protocol, quick=quick)
         if task == "repair":  # repair tasks use the observed frames only
-            return WindowSet(protocol, windows.observed, 0, windows.fps, windows.skeleton,
-                             np.ascontiguousarray(windows.past), windows.groups, windows.full[:, : windows.observed])
+            return replace(windows, future=0, windows=np.ascontiguousarray(windows.past), full=windows.full[:, : windows.observed])
         return windows
     return p1_windows(data, task=task, quick=quick)
 
 
 def protocol_mpjpe(windows: WindowSet, forecast: np.ndarray, horizons_ms=HORIZON_MS) -> dict[int, float]:
-    """The protocol's MPJPE per horizon: on cmu25@25fps over the windows; on Human3.6M per action, then the mean
-    of the actions, and for h36m22 over all 32 joints after pasting the forecast into the ground truth."""
+    """The protocol's MPJPE per horizon: on cmu25@25fps over the windows; on Human3.6M and cmu-literature per
+    action, then the mean of the actions, over the whole skeleton after pasting the forecast into the ground
+    truth where the protocol says so (h36m22: 32 joints, cmu-literature: 38; h36m17 scores its 17)."""
     if windows.groups is None:
         return mpjpe_at(forecast, windows.target, windows.fps, horizons_ms)
     frames = horizon_frames(windows.horizon_fps or windows.fps, horizons_ms)
@@ -139,7 +141,7 @@ def protocol_mpjpe(windows: WindowSet, forecast: np.ndarray, horizons_ms=HORIZON
     for action in dict.fromkeys(windows.groups):
         chosen = windows.groups == action
         truth = windows.full[chosen, windows.observed:]
-        if windows.full.shape[2] != windows.windows.shape[2] and windows.observed + windows.future == windows.full.shape[1]:
+        if windows.score_on_full:
             per_frame = literature_mpjpe_per_frame(forecast[chosen], truth, windows.skeleton)
         else:
             per_frame = mpjpe_per_frame(forecast[chosen], windows.target[chosen])
