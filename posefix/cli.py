@@ -31,7 +31,8 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-train_app = typer.Typer(help="Train the models posefix ships, on the CMU-Mocap train split.", no_args_is_help=True)
+train_app = typer.Typer(help="Train the models posefix ships, on the CMU-Mocap train split: a whole recipe "
+                        "(`posefix train --recipe cmu25-repairer --out runs/r`), or one step of one.")
 app.add_typer(train_app, name="train")
 # Wide tables when the output is a file or a pipe (rich would cut them to 80 columns).
 console = Console(width=None if sys.stdout.isatty() else 200)
@@ -376,6 +377,48 @@ def _shipped_or(choice: str | None, kind: str, skeleton: str, fps: float) -> str
     return "none"
 
 
+@train_app.callback(invoke_without_command=True)
+def train_callback(
+    ctx: typer.Context,
+    recipe: Optional[str] = typer.Option(None, help="Run every stage that makes a shipped model, from random weights: a "
+                                         "recipe of the package (cmu25-repairer, cmu25-mlp, cmu25-refiner, cmu25-tcd) "
+                                         "or a recipe JSON file."),
+    out: Optional[Path] = typer.Option(None, help="Run folder of the recipe: one folder a stage, final/ with the model "
+                                       "and its provenance.json."),
+    resume: bool = typer.Option(False, "--resume", help="Continue a recipe run in OUT: finished stages are kept, the one "
+                                "in flight continues from its checkpoint."),
+    set_: Optional[list[str]] = typer.Option(None, "--set", help="Override a stage setting, STAGE.FIELD=VALUE or "
+                                             "*.FIELD=VALUE (every stage with that field); recorded in the provenance, "
+                                             "so the result no longer claims to be the recipe's. Repeat the option."),
+    data: Optional[Path] = typer.Option(None, help="CMU-Mocap folder with train/ (default ../shared/data/cmu_mocap)."),
+    threads: Optional[int] = typer.Option(None, min=1, help="Torch threads for every stage."),
+    device: Optional[str] = typer.Option(None, help="cpu or cuda, for the stages that train."),
+    list_: bool = typer.Option(False, "--list", help="List the package's recipes and exit."),
+):
+    """Train the models posefix ships: `--recipe NAME --out DIR` runs a whole recipe; the subcommands run one step."""
+    from posefix.train.recipe import available_recipes, load_recipe, run_recipe
+
+    if list_:
+        for name in available_recipes():
+            recipe, _ = load_recipe(name)
+            console.print(f"[bold]{name}[/bold] ({len(recipe.stages)} stage(s): "
+                          f"{', '.join(s.name for s in recipe.stages)}): {recipe.description}", highlight=False)
+        raise typer.Exit()
+    if ctx.invoked_subcommand is not None:
+        if recipe is not None:
+            raise PosefixInputError("--recipe runs a whole recipe; leave out the subcommand "
+                                    f"{ctx.invoked_subcommand!r}, or drop --recipe to run that step alone")
+        return
+    if recipe is None:
+        console.print(ctx.get_help())
+        raise typer.Exit()
+    if out is None:
+        raise PosefixInputError(f"--recipe {recipe} needs --out DIR, the folder its stages write into (e.g. runs/{recipe})")
+    final = run_recipe(recipe, out, resume=resume, overrides=set_ or (), data=str(data) if data else None,
+                       threads=threads, device=device, log=lambda line: console.print(line, highlight=False))
+    console.print(f"wrote {final}")
+
+
 @train_app.command("repairer")
 def train_repairer_command(
     data: Optional[Path] = typer.Option(None, help="CMU-Mocap folder with train/ (default ../shared/data/cmu_mocap)."),
@@ -433,6 +476,23 @@ def train_repairer_command(
                          balance_actions=balance_actions, warmup=warmup, end_weight=end_weight, velocity_weight=velocity_weight,
                          rigid_guess=rigid_guess, min_step=min_step, ema=ema, **({"patterns": tuple(pattern)} if pattern else {}))
     final = train_repairer(config, resume=resume)
+    console.print(f"wrote {final}")
+
+
+@train_app.command("sampler")
+def train_sampler_command(
+    model: str = typer.Argument(..., help="The Repairer (name or folder); it is copied, never edited in place."),
+    out: Path = typer.Option(..., help="Folder for the Repairer with its chosen default sampler."),
+    data: Optional[Path] = typer.Option(None, help="CMU-Mocap folder with train/ (default ../shared/data/cmu_mocap)."),
+    windows: int = typer.Option(150, min=1, help="Train-split windows scored."),
+    threads: Optional[int] = typer.Option(None, min=1, help="Torch threads."),
+):
+    """Choose a Repairer's default DDIM steps x samples by r-ADE on train-split windows (the files it held out of
+    training when it has any; never the test split), and record the scores in its config."""
+    from posefix.train.sampler import ChooseSamplerConfig, choose_sampler
+
+    final = choose_sampler(ChooseSamplerConfig(model=model, out=str(out), data=str(data) if data else None,
+                                               windows=windows, threads=threads))
     console.print(f"wrote {final}")
 
 

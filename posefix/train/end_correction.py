@@ -84,7 +84,7 @@ def fit_repairer_end_correction(config: FitEndCorrectionConfig, *, progress: boo
                              phases=config.phases, speeds=config.speeds, held_out=held_out)
     clean = augment(clean, rng, base.skeleton, mirror=True)
     start = time.time()
-    bar = TrainingProgress(len(clean), enabled=progress, unit=" mm")
+    bar = TrainingProgress(len(clean), enabled=progress, unit=" mm", quantity="last-frame error", label="repairing for the end correction")
     repaired, masks = [], []
     for i in range(0, len(clean), config.chunk):
         repair, mask = repair_for_fit(base, clean[i:i + config.chunk], patterns, rng)

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 
 class TrainingProgress:
-    def __init__(self, total: int, done: int = 0, enabled: bool = True, unit: str = ""):
+    def __init__(self, total: int, done: int = 0, enabled: bool = True, unit: str = "", label: str = "training",
+                 quantity: str = "loss"):
         self.progress = None
         if enabled:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-            self.progress = Progress(TextColumn("training"), BarColumn(), MofNCompleteColumn(),
-                                     TextColumn("loss {task.fields[loss]:.4g}" + unit), TimeRemainingColumn())
+            self.progress = Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(),
+                                     TextColumn(quantity + " {task.fields[loss]:.4g}" + unit), TimeRemainingColumn())
             self.progress.start()
             self.task = self.progress.add_task("train", total=total, completed=done, loss=float("nan"))
 

@@ -1,0 +1,77 @@
+"""Choose a Repairer's default sampler (DDIM steps x samples) on train-split windows, never on test.
+
+Every candidate repairs the same seeded corruptions of the same windows; the one with the lowest mean
+r-ADE over the patterns becomes the model's default, and the scores are recorded in its config.
+Windows come from the files the Repairer held out of its training when it has any (motion it has
+not fitted), else from the whole train split.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from pydantic import BaseModel, ConfigDict, Field, PositiveInt
+
+from posefix.bench.repair import corrupt_windows
+from posefix.corrupt import check_patterns
+from posefix.errors import PosefixInputError
+from posefix.io.dataset import find_data_root, load_split, windows
+from posefix.metrics import r_ade
+from posefix.models.repairer import Repairer
+from posefix.train.progress import TrainingProgress
+
+
+class ChooseSamplerConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    model: str = Field(description="the Repairer (name or folder); it is copied, never edited in place")
+    out: str = Field(description="folder for the Repairer with its chosen sampler")
+    data: str | None = None
+    windows: PositiveInt = Field(150, description="windows scored (50 frames apart, drawn with seed 0)")
+    corruption_seed: int = 123
+    patterns: list[str] = ["random-joints-0.1", "random-joints-0.4", "leg-arm", "structured-leg"]
+    samplers: list[tuple[PositiveInt, PositiveInt]] = Field([(1, 1), (1, 5), (2, 5), (3, 5), (5, 5)],
+                                                            description="(DDIM steps, samples) candidates")
+    threads: PositiveInt | None = None
+
+
+def sampler_windows(model: Repairer, data: str | None, count: int) -> tuple[np.ndarray, str]:
+    """(N, W, J, 3) clean windows and a sentence saying where they come from."""
+    held_out = set(model.config.training.get("held_out", []))
+    sequences = [seq for name, seq in load_split(find_data_root(data), "train", fps=model.config.fps, skeleton=model.skeleton)
+                 if not held_out or name in held_out]
+    pool = windows(sequences, model.config.window, 50)
+    if not len(pool):
+        raise PosefixInputError(f"no train-split sequence is long enough for a window of {model.config.window} frames")
+    pick = np.random.default_rng(0).choice(len(pool), min(count, len(pool)), replace=False)
+    where = f"the {len(held_out)} train-split files held out of training" if held_out else "the train split"
+    return pool[pick], f"{len(pick)} windows of {model.config.window} frames (stride 50, seed 0) from {where}"
+
+
+def choose_sampler(config: ChooseSamplerConfig, *, progress: bool = True) -> Path:
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    check_patterns(config.patterns)
+    model = Repairer.from_pretrained(config.model)
+    clean, source = sampler_windows(model, config.data, config.windows)
+    names = [f"{steps}x{samples}" for steps, samples in config.samplers]
+    scores: dict[str, dict[str, float]] = {}
+    bar = TrainingProgress(len(config.patterns) * len(names), enabled=progress, unit=" mm", quantity="r-ADE", label="choosing the sampler")
+    for pattern in config.patterns:
+        observed, mask = corrupt_windows(clean, pattern, model.skeleton, seed=config.corruption_seed)
+        scores[pattern] = {}
+        for name, (steps, samples) in zip(names, config.samplers):
+            repaired = model.repair(observed, mask, steps=steps, samples=samples, seed=0).positions
+            scores[pattern][name] = round(r_ade(repaired, clean, ~mask), 2)
+            bar.update(1, scores[pattern][name])
+    bar.close()
+    mean = {name: float(np.mean([scores[p][name] for p in config.patterns])) for name in names}
+    steps, samples = config.samplers[names.index(min(mean, key=mean.get))]
+    choice = {"how": f"r-ADE (mm) on {source}, corruption seed {config.corruption_seed}, mean of the samples; "
+                     "lowest mean over the patterns chosen",
+              **scores, "chosen": f"{steps} steps x {samples} samples"}
+    model.config = model.config.model_copy(update={"default_steps": steps, "default_samples": samples,
+                                                   "training": dict(model.config.training, sampler_choice=choice)})
+    return model.save_pretrained(Path(config.out))

@@ -1,0 +1,130 @@
+"""Recipes: every shipped model's recipe runs end to end (a handful of steps on a few files), resumes, and
+records where its weights came from."""
+
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from posefix import TCD, Refiner, Repairer
+from posefix.cli import app
+from posefix.errors import PosefixInputError
+from posefix.hub import sha256_of
+from posefix.models.forecaster import MLPForecaster
+from posefix.train.recipe import available_recipes, load_recipe, run_recipe
+
+FILES = ("walking/walking_1", "walking/walking_5", "jumping/jumping_1", "soccer/soccer_1")
+
+# A handful of steps, small networks and few windows: what each recipe's stages read, shrunk.
+QUICK = {
+    "cmu25-repairer": ["*.iterations=3", 'repairer.held_out=["walking/walking_5"]', "repairer.speeds=[1.0]",
+                       "repairer.depth=1", "repairer.width=32", "sampler.windows=4", "sampler.samplers=[[1,1],[2,2]]",
+                       "end-correction.speeds=[1.0]", "end-correction.stride=25", "end-correction.phases=[0.0]"],
+    "cmu25-mlp": ["forecaster.iterations=3", "forecaster.width=32", "forecaster.depth=1"],
+    "cmu25-refiner": ["refiner.iterations=2", "refiner.strength_windows=4", "refiner.strengths=[0.5,1.0]"],
+    "cmu25-tcd": ["tcd.short_iterations=2", "tcd.long_iterations=2"],
+}
+LOADERS = {"repairer": Repairer, "refiner": Refiner, "tcd": TCD, "forecaster": MLPForecaster}
+
+
+@pytest.fixture(scope="module")
+def few_files(tmp_path_factory, data_root):
+    """A CMU-Mocap folder whose train split holds four files (links to the real ones)."""
+    root = tmp_path_factory.mktemp("few")
+    for name in FILES:
+        link = root / "train" / f"{name}.txt"
+        link.parent.mkdir(parents=True, exist_ok=True)
+        link.symlink_to((data_root / "train" / f"{name}.txt").resolve())
+    return root
+
+
+def test_every_shipped_model_has_a_recipe():
+    assert set(available_recipes()) == set(QUICK) == {"cmu25-repairer", "cmu25-mlp", "cmu25-refiner", "cmu25-tcd"}
+
+
+@pytest.mark.parametrize("name", sorted(QUICK))
+def test_recipe_runs_end_to_end_and_records_provenance(name, few_files, tmp_path):
+    recipe, recipe_sha = load_recipe(name)
+    final = run_recipe(name, tmp_path / "run", overrides=QUICK[name], data=str(few_files), threads=1, progress=False,
+                       log=lambda line: None)
+    model = LOADERS[recipe.kind].from_pretrained(final)
+    provenance = json.loads((final / "provenance.json").read_text())
+    assert provenance["recipe"] == name and provenance["recipe_sha256"] == recipe_sha
+    assert [s["name"] for s in provenance["stages"]] == [s.name for s in recipe.stages]
+    assert provenance["weights_sha256"] == sha256_of(final / "model.safetensors") == model.config.weights_sha256
+    assert provenance["overrides"] == [o.split("=")[0] + "=" + json.dumps(json.loads(o.split("=", 1)[1]))
+                                       for o in QUICK[name]]
+    # The data read, file by file, with checksums; parents by the sha256 of their weights.
+    (files,) = provenance["data"].values()
+    assert sorted(files) == sorted(f"train/{f}.txt" for f in FILES)
+    assert files["train/walking/walking_1.txt"] == sha256_of(few_files / "train/walking/walking_1.txt")
+    assert provenance["parents"] == {p: v.sha256 for p, v in recipe.parents.items()}
+    for stage in provenance["stages"]:
+        assert stage["config"]["out"].startswith(str(tmp_path / "run" / stage["name"]))
+        assert stage["wall_time_s"] >= 0 and len(stage["weights_sha256"]) == 64
+    assert provenance["code"]["posefix"] and provenance["machine"]["torch_threads"] == 1
+
+
+def test_repairer_recipe_chains_its_stages(few_files, tmp_path):
+    final = run_recipe("cmu25-repairer", tmp_path / "run", overrides=QUICK["cmu25-repairer"], data=str(few_files),
+                       threads=1, progress=False, log=lambda line: None)
+    model = Repairer.from_pretrained(final)
+    training = model.config.training
+    assert training["held_out"] == ["walking/walking_5"]
+    assert "held out of training" in training["sampler_choice"]["how"]  # chosen on the held-out file
+    assert model.end_correction is not None and training["end_correction"]["held_out"] == ["walking/walking_5"]
+    # Both sides' limbs are hidden in training, so no window is repaired as its mirror image.
+    assert set(model.config.occluded_limbs) == {"left_arm", "right_leg", "right_arm", "left_leg"}
+
+
+def test_resume_keeps_finished_stages_and_refuses_other_settings(few_files, tmp_path):
+    lines = []
+    out = tmp_path / "run"
+    first = run_recipe("cmu25-mlp", out, overrides=QUICK["cmu25-mlp"], data=str(few_files), progress=False, log=lines.append)
+    weights = sha256_of(first / "model.safetensors")
+    with pytest.raises(PosefixInputError, match="--resume"):
+        run_recipe("cmu25-mlp", out, overrides=QUICK["cmu25-mlp"], data=str(few_files), progress=False, log=lines.append)
+    lines.clear()
+    again = run_recipe("cmu25-mlp", out, resume=True, overrides=QUICK["cmu25-mlp"], data=str(few_files), progress=False,
+                       log=lines.append)
+    assert sha256_of(again / "model.safetensors") == weights
+    assert any("done earlier" in line for line in lines)
+    changed = QUICK["cmu25-mlp"][:-1] + ["forecaster.depth=2"]
+    with pytest.raises(PosefixInputError, match="other settings.*depth"):
+        run_recipe("cmu25-mlp", out, resume=True, overrides=changed, data=str(few_files), progress=False, log=lines.append)
+
+
+def test_a_parent_with_other_weights_is_refused(tmp_path):
+    recipe = json.loads(load_recipe("cmu25-tcd")[0].model_dump_json())
+    recipe["parents"]["cmu25-repairer"]["sha256"] = "0" * 64
+    path = tmp_path / "recipe.json"
+    path.write_text(json.dumps(recipe))
+    with pytest.raises(PosefixInputError, match="parent 'cmu25-repairer'.*sha256"):
+        run_recipe(path, tmp_path / "run", progress=False, log=lambda line: None)
+    del recipe["parents"]["cmu25-repairer"]
+    path.write_text(json.dumps(recipe))
+    with pytest.raises(PosefixInputError, match="neither an earlier stage"):
+        run_recipe(path, tmp_path / "run", progress=False, log=lambda line: None)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--recipe", "cmu25-mlp"], "needs --out"),
+    (["--recipe", "nope", "--out", "x"], "no recipe 'nope'"),
+    (["--recipe", "cmu25-mlp", "--out", "x", "--set", "iterations=3"], "STAGE.FIELD=VALUE"),
+    (["--recipe", "cmu25-mlp", "--out", "x", "--set", "refiner.iterations=3"], "no stage 'refiner'"),
+    (["--recipe", "cmu25-mlp", "--out", "x", "--set", "forecaster.iterations=-1"], "iterations"),
+    (["--recipe", "cmu25-mlp", "--out", "x", "--set", "forecaster.nonsense=1"], "nonsense"),
+])
+def test_cli_recipe_errors(args, message, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    result = CliRunner().invoke(app, ["train"] + args)
+    assert result.exit_code != 0
+    assert message in str(result.exception) + result.output
+    assert not (tmp_path / "x").exists()
+
+
+def test_cli_lists_recipes():
+    result = CliRunner().invoke(app, ["train", "--list"])
+    assert result.exit_code == 0
+    for name in QUICK:
+        assert name in result.output
