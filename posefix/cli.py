@@ -6,6 +6,7 @@ never writes over its input file.
 
 from __future__ import annotations
 
+import json
 import sys
 from enum import Enum
 from pathlib import Path
@@ -251,6 +252,10 @@ def bench(
     data: Optional[Path] = typer.Option(None, help="CMU-Mocap folder with test/ (default ../shared/data/cmu_mocap)."),
     model: Optional[str] = typer.Option(None, help="Repairer to evaluate beside the baselines (default: the shipped one "
                                         "for the protocol's skeleton, if any; 'none' for baselines only)."),
+    compare: Optional[list[str]] = typer.Option(None, help="With --task repair: another Repairer (name or folder) scored "
+                                                "in the same run, its rows named 'repairer NAME'; repeat the option."),
+    ablate: bool = typer.Option(False, "--ablate", help="With --task repair: also score the Repairer with each of its "
+                                "inference steps switched off in turn (one row a step: what the step buys)."),
     refiner: Optional[str] = typer.Option(None, help="With forecast/pipeline: the Refiner behind each predictor (default: "
                                           "the shipped one for the skeleton, if any; 'none' to skip)."),
     tcd: Optional[str] = typer.Option(None, help="With --task forecast: the TCD forecaster to evaluate (default: the "
@@ -269,7 +274,10 @@ def bench(
                                                    "--help`; leg-arm-mirrored and "
                                                    "structured-leg-mirrored hide the other side of the body)."),
 ):
-    """Run the fixed benchmark and print its tables (baselines beside every method)."""
+    """Run the fixed benchmark and print its tables (baselines beside every method).
+
+    The protocols, corruptions and metrics are defined in docs/protocols.md of the posefix repository.
+    """
     from rich.progress import Progress
 
     from posefix.baselines import LinearInterpolation, PCACompletion
@@ -309,6 +317,13 @@ def bench(
             methods = {"linear-interp": LinearInterpolation(), "pca": PCACompletion()}
             if repairer is not None:
                 methods["repairer"] = repairer
+            for other in compare or ():
+                methods[f"repairer {other}"] = _repair_stage(RepairMethod.repairer, other)
+            if ablate:
+                if repairer is None:
+                    raise PosefixInputError("--ablate switches off the inference steps of a Repairer; pass --model")
+                for step in repairer.active_steps():
+                    methods[f"repairer without {step}"] = repairer.without(step)
             # Other rates re-read the P1 recordings; the Human3.6M protocols are scored at their own rate only.
             rates = list(dict.fromkeys(check_fps(r, "--rate") for r in rate)) if protocol == "cmu25@25fps" else [windows.fps]
             bar = progress.add_task("repair", total=len(patterns) * len(methods) * len(rates))
@@ -609,6 +624,34 @@ def train_forecaster_command(
     final = run(TrainForecasterConfig(data=str(data) if data else None, out=str(out), iterations=iterations,
                                       batch_size=batch_size, seed=seed, threads=threads, stride=stride, phases=phase))
     console.print(f"wrote {final}")
+
+
+@app.command()
+def card(
+    folder: Path = typer.Argument(..., help="A Repairer folder made by a recipe (with provenance.json)."),
+    repair: Path = typer.Option(..., help="Records of `posefix bench --task repair --json FILE` for this model."),
+    speed: Optional[Path] = typer.Option(None, help="Records of `posefix bench --task speed --json FILE`."),
+    mirrored: Optional[Path] = typer.Option(None, help="Records of the repair benchmark on leg-arm-mirrored and "
+                                            "structured-leg-mirrored."),
+    limit: Optional[list[str]] = typer.Option(None, help="A known limit, in one sentence (repeat the option)."),
+):
+    """Write a Repairer's CARD.md from its config, its provenance and the benchmark's JSON records."""
+    from posefix.cards import write_repairer_card
+    from posefix.train.recipe import PROVENANCE
+
+    if not (folder / PROVENANCE).is_file():
+        raise PosefixInputError(f"{folder}: no {PROVENANCE}; cards are written for models made by "
+                                "`posefix train --recipe` (its final/ folder)")
+    records = {}
+    for name, path in (("repair", repair), ("speed", speed), ("mirrored", mirrored)):
+        if path is not None:
+            try:
+                records[name] = json.loads(path.read_text())
+            except json.JSONDecodeError as exc:
+                raise PosefixInputError(f"{path}: not the JSON `posefix bench --json` writes ({exc})") from None
+    written = write_repairer_card(folder, records["repair"], records.get("speed"), records.get("mirrored"),
+                                  tuple(limit or ()))
+    console.print(f"wrote {written}")
 
 
 @app.command()

@@ -14,7 +14,7 @@ import argparse
 import json
 from pathlib import Path
 
-from write_card import markdown_table
+from posefix.cards import markdown_table
 
 ROOT = Path(__file__).resolve().parents[1] / "pretrained"
 

@@ -11,7 +11,7 @@ import argparse
 import json
 from pathlib import Path
 
-from write_card import markdown_table
+from posefix.cards import markdown_table
 
 
 def main() -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from scipy.stats import spearmanr
 
 from posefix.bench.protocols import WindowSet
 from posefix.bench.records import Record
@@ -43,8 +44,9 @@ def run_repair_bench(
     on_progress=None,
     suffix: str = "",
 ) -> list[Record]:
-    """Records of r-ADE (missing joints; over all frames and in the last frame only) and, for noisy patterns,
-    the error on observed joints before/after. ``suffix`` is appended to every method's name (a rate, say)."""
+    """Records of r-ADE (missing joints; over all frames and in the last frame only), for noisy patterns the error
+    on observed joints before/after, and for stages that report an uncertainty the fraction of missing joints whose
+    error is within it and the rank correlation of the two. ``suffix`` is appended to every method's name (a rate, say)."""
     clean = windows.windows
     records: list[Record] = []
     common = dict(n_windows=len(clean), task="repair", protocol=windows.protocol)
@@ -72,6 +74,13 @@ def run_repair_bench(
                                       seconds=seconds, **common))
                 if noisy:
                     records.append(Record(label, pattern, "observed error", _mean_error(result.positions, clean, mask), seconds=seconds, **common))
+                if method.reports_uncertainty and result.uncertainty is not None and not denoise and missing.any():
+                    errors = joint_errors(result.positions, clean)[missing]
+                    radius = result.uncertainty[missing]
+                    records.append(Record(label, pattern, "within uncertainty", float((errors <= radius).mean()),
+                                          seconds=seconds, **common))
+                    records.append(Record(label, pattern, "uncertainty rank correlation",
+                                          float(spearmanr(radius, errors)[0]), seconds=seconds, **common))
                 if result.samples is not None and len(result.samples) > 1:
                     best = _oracle(result.samples, clean, missing)
                     records.append(Record(f"{label} oracle best-of-{len(result.samples)}", pattern, "r-ADE",

@@ -18,6 +18,13 @@ def repair_tables(records: list[Record]) -> list[Table]:
     if observed:
         tables.append(pivot_table(observed, "error (mm) on observed, noisy joints: input vs after repair",
                                   rows="method", columns="corruption"))
+    within = [r for r in records if r.metric in ("within uncertainty", "uncertainty rank correlation")]
+    if within:
+        rows = [Record(f"{r.method}: {'fraction within' if r.metric == 'within uncertainty' else 'rank correlation'}",
+                       r.corruption, r.metric, r.value, r.n_windows, r.seconds) for r in within]
+        tables.append(pivot_table(rows, "the reported uncertainty on the missing joints: fraction of errors within it "
+                                  "(a calibrated 90% radius: 0.85-0.95) and its rank correlation with the error",
+                                  rows="method", columns="corruption", fmt="{:.2f}"))
     seconds = [Record(r.method, r.corruption, "seconds", r.seconds, r.n_windows, r.seconds) for r in records
                if r.metric == "r-ADE" and r.kind == "deployable"]
     tables.append(pivot_table(seconds, "seconds for all windows", rows="method", columns="corruption", fmt="{:.2f}"))

@@ -38,7 +38,8 @@ def run_speed_bench(repairer: Repairer, clean: np.ndarray, *, settings=DEFAULT_S
     observed, mask = all_observed[:64], all_mask[:64]
     records = []
     common = dict(corruption="random-joints-0.4", task="speed", n_windows=1)
-    for steps, samples in settings:
+    offered = repairer.offered_steps()  # a sampler the model does not answer for is not timed either
+    for steps, samples in [(steps, samples) for steps, samples in settings if steps in offered]:
         label = f"{'ddpm' if steps == repairer.config.diffusion_steps else 'ddim'} {steps} steps x {samples} samples"
         start = time.perf_counter()
         repaired = repairer.repair(all_observed, all_mask, steps=steps, samples=samples, seed=0).positions
@@ -50,7 +51,8 @@ def run_speed_bench(repairer: Repairer, clean: np.ndarray, *, settings=DEFAULT_S
         records.append(Record(label, metric="windows/s @ batch 64", value=len(observed) / many, seconds=many,
                               **{**common, "n_windows": len(observed)}))
     if with_reference:
-        reference = Repairer(repairer.config.model_copy(update={"network": reference_config(repairer.config.window, clean.shape[2])}))
+        reference = Repairer(repairer.config.model_copy(update={"network": reference_config(repairer.config.window, clean.shape[2]),
+                                                            "trained_from_step": 0}))
         ref = _time(lambda: reference.repair(observed[0], mask[0], steps=reference.config.diffusion_steps, samples=1, seed=0), 1)
         records.append(Record("reference (paper network, ddpm 50 x 1)", metric="ms/window @ batch 1", value=ref * 1000, seconds=ref, **common))
     return records

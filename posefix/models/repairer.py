@@ -23,6 +23,7 @@ from posefix.baselines import first_guess, interpolate_missing, interpolation_sp
 from posefix.diffusion import NetworkConfig, build_network, make_sampler
 from posefix.errors import PosefixInputError
 from posefix.models.base import PretrainedModel
+from posefix.models.calibration import UncertaintyCalibration, noise_level
 from posefix.models.conditional import ConditionalDenoiser, DiffusionModelConfig
 from posefix.models.end_correction import EndCorrection, EndCorrectionConfig
 from posefix.rigid import RigidLengths, enforce_rigid_lengths, guess_on_rigid_lengths, measured_lengths
@@ -47,6 +48,22 @@ class Normalisation(BaseModel):
     residual_scale_by_span: list[float] = Field(
         description="RMS (mm, per coordinate) of the correction to the first guess, indexed by the span of "
         "the gap interpolation bridges (posefix.baselines.interpolation_span); index 0 is the observation noise")
+
+
+# The hand-made steps around the network's one forward pass, in the order a repair runs them. Windowing and
+# blending, the rate handling and the blend of observations by confidence are the repair itself, not steps.
+INFERENCE_STEPS = {
+    "stretch-noise-detection": "joints labelled exact whose bones stretch are treated as noisy observations",
+    "sparse-window-fallback": "a window that sees too little takes linear interpolation across its gap",
+    "mirroring": "a window occluded mostly on limbs training never hid is repaired as its mirror image",
+    "edge-continuation": "a gap at a window's end starts from a damped continuation of the edge motion",
+    "rigid-guess": "the first guess of the missing joints is moved onto the rigid lengths",
+    "span-scaling": "the diffused correction is scaled by the size expected for its gap's span",
+    "unseen-joint-interpolation": "a joint a window never sees is interpolated across the whole gap",
+    "rigid-projection": "the repaired joints are moved onto the skeleton's rigid lengths",
+    "end-correction": "the fitted linear correction of the missing joints in the last frames",
+    "calibrated-uncertainty": "the reported uncertainty is the calibrated radius, not the samples' spread",
+}
 
 
 class RepairerConfig(DiffusionModelConfig):
@@ -76,6 +93,13 @@ class RepairerConfig(DiffusionModelConfig):
                                   "at most this long are linearly interpolated and kept (at least one phase frame)")
     min_seen_fraction: float = Field(0.2, ge=0, le=1, description="a window in which fewer of its frames observe anything "
                                      "takes linear interpolation across the gap instead of the network's repair")
+    trained_from_step: int = Field(0, ge=0, description="the least noisy diffusion step training drew: samplers that "
+                                   "would call a less noisy one are not offered (Repairer.offered_steps)")
+    inference: list[str] = Field(list(INFERENCE_STEPS), description="the hand-made steps around the network that "
+                                 "repair runs, in this order (INFERENCE_STEPS says what each does); leave one out to "
+                                 "switch it off (`posefix bench --task repair --ablate` scores each)")
+    uncertainty: UncertaintyCalibration | None = Field(None, description="the reported uncertainty is this calibrated "
+                                                       "radius (posefix.models.calibration); None: the samples' spread")
     end_correction: EndCorrectionConfig | None = Field(None, description="a linear correction of the missing joints in "
                                                        "the last frames of a repair at the model's rate, fitted on the "
                                                        "model's own repairs (posefix.models.end_correction); None: none")
@@ -85,6 +109,17 @@ class RepairerConfig(DiffusionModelConfig):
         if self.rigid is not None:
             self.rigid.check_joints(self.network.joints)
         return self
+
+    @field_validator("inference")
+    @classmethod
+    def _known_steps(cls, steps: list[str]) -> list[str]:
+        unknown = [step for step in steps if step not in INFERENCE_STEPS]
+        if unknown:
+            raise ValueError(f"unknown inference step {', '.join(map(repr, unknown))}; choose from {', '.join(INFERENCE_STEPS)}")
+        order = list(INFERENCE_STEPS)
+        if [order.index(step) for step in steps] != sorted(order.index(step) for step in steps) or len(set(steps)) != len(steps):
+            raise ValueError(f"inference steps run in the order {', '.join(INFERENCE_STEPS)}; list each once, in that order")
+        return steps
 
     @field_validator("occluded_limbs")
     @classmethod
@@ -127,7 +162,31 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
             parts["end_correction."] = self.end_correction
         return parts
 
-    # --- loading and saving live in posefix.hub; these are the conventional names ---
+    # --- the inference steps (INFERENCE_STEPS) ---
+    def runs(self, step: str) -> bool:
+        return step in self.config.inference
+
+    def active_steps(self) -> list[str]:
+        """The listed steps that can change this model's output (a step needing what it lacks cannot)."""
+        c = self.config
+        skeleton = skeletons.get(self.skeleton)
+        trained = skeleton.limbs(c.occluded_limbs or [])
+        both_sides = set(skeleton.mirror_permutation()[trained].tolist()) <= set(trained)
+        idle = {"mirroring": not c.occluded_limbs or both_sides, "edge-continuation": c.edge_decay is None,
+                "rigid-guess": not c.rigid_guess or c.rigid is None, "rigid-projection": c.rigid is None,
+                "stretch-noise-detection": c.rigid is None, "end-correction": self.end_correction is None,
+                "calibrated-uncertainty": c.uncertainty is None}
+        return [step for step in c.inference if not idle.get(step, False)]
+
+    def without(self, step: str) -> Repairer:
+        """A copy that skips one inference step (same network and end correction): what the step buys."""
+        if step not in INFERENCE_STEPS:
+            raise PosefixInputError(f"unknown inference step {step!r}; choose from {', '.join(INFERENCE_STEPS)}")
+        copy = Repairer(self.config.model_copy(update={"inference": [s for s in self.config.inference if s != step]}),
+                        self.network)
+        copy.end_correction = self.end_correction
+        return copy
+
 
 
     def first_guess(self, values: np.ndarray, mask: np.ndarray, noisy: np.ndarray | None = None) -> np.ndarray:
@@ -135,9 +194,10 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         forecasting block continue the motion where the config says so (posefix.baselines.first_guess).
         Windows marked ``noisy`` (N,) hold their edges: a velocity read off noisy observations is mostly noise."""
         c = self.config
-        guess = first_guess(values, mask, edge_decay=c.edge_decay, future_frames=c.future_frames, future_decay=c.future_decay,
+        edge_decay = c.edge_decay if self.runs("edge-continuation") else None
+        guess = first_guess(values, mask, edge_decay=edge_decay, future_frames=c.future_frames, future_decay=c.future_decay,
                             hold_edges=noisy)
-        if c.rigid_guess and c.rigid is not None:
+        if c.rigid_guess and c.rigid is not None and self.runs("rigid-guess"):
             guess = guess_on_rigid_lengths(guess, values, mask, c.rigid, RIGID_TOLERANCE_MM, leave=noisy)
         return guess
 
@@ -150,7 +210,10 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         expected to be more exact than the observation noise.
         """
         span = np.minimum(interpolation_span(mask), len(self._residual_scale) - 1)
-        scale = self._residual_scale[span]
+        if self.runs("span-scaling"):
+            scale = self._residual_scale[span]
+        else:  # one size for every gap: the table's mean over the spans, the observation noise where observed
+            scale = np.where(span > 0, self._residual_scale[1:].mean(), self._residual_scale[0]).astype(np.float32)
         noisy = ((confidence < 1) & mask).any(axis=(-2, -1))
         scale = np.where(noisy[:, None, None], np.maximum(scale, self._residual_scale[0]), scale)
         return torch.from_numpy(scale.astype(np.float32))[..., None]
@@ -181,6 +244,8 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         their ``real`` (N,) frames, those not padding, observe some joint. In a window that sees less, the
         network extrapolates across most of it from one side; linear interpolation across the whole gap does better."""
         real = mask.shape[1] if real is None else real
+        if not self.runs("sparse-window-fallback"):
+            return mask.any(axis=(1, 2))
         return mask.any(axis=2).sum(axis=1) >= np.maximum(1, self.config.min_seen_fraction * np.asarray(real))
 
     # --- occlusions on the side training never hid ---
@@ -194,7 +259,7 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         mirrored back. Scattered drop-outs hit both sides alike and are left as they are, and so are the
         frames of a forecasting block (``config.future_frames``), hidden on both sides by construction.
         """
-        if not self.config.occluded_limbs:
+        if not self.config.occluded_limbs or not self.runs("mirroring"):
             return np.zeros(len(mask), dtype=bool)
         skeleton = skeletons.get(self.skeleton)
         trained = skeleton.limbs(self.config.occluded_limbs)
@@ -225,6 +290,24 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
             out[:, flip] = skeleton.mirror(out[:, flip])
         return out
 
+    # --- samplers ---
+    def offered_steps(self) -> list[int]:
+        """The sampler step counts this model answers for: those whose every network call is at a diffusion
+        step training drew (a model trained at the noisiest step only offers 1)."""
+        schedule = self.config.diffusion_steps
+        return [k for k in range(1, schedule + 1)
+                if min(range(schedule) if k == schedule else make_sampler(self.schedule, k).timesteps())
+                >= self.config.trained_from_step]
+
+    def _steps_refusal(self, steps: int) -> str:
+        offered = self.offered_steps()
+        if not 1 <= steps <= self.config.diffusion_steps:
+            return f"steps must be between 1 and {self.config.diffusion_steps}, got {steps}"
+        shown = ", ".join(map(str, offered)) if len(offered) <= 5 else f"1 to {offered[-1]}"
+        return (f"steps={steps} is not offered: this Repairer was trained at diffusion steps {self.config.trained_from_step}-"
+                f"{self.config.diffusion_steps - 1} only, and a {steps}-step sampler would call less noisy steps it never "
+                f"learned; use steps {shown} (default {self.config.default_steps})")
+
     # --- public API ---
     def repair(
         self,
@@ -241,6 +324,12 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         skeleton: str | None = None,
         **unknown,
     ) -> RepairResult:
+        result, _ = self._repair(positions, mask, confidence=confidence, fps=fps, seed=seed, steps=steps, samples=samples,
+                                 denoise=denoise, keep_lengths=keep_lengths, skeleton=skeleton, **unknown)
+        return result
+
+    def _repair(self, positions, mask=None, *, confidence=None, fps=None, seed=None, steps=None, samples=None,
+                denoise=False, keep_lengths=True, skeleton=None, **unknown):
         """Repair (T, J, 3) or (B, T, J, 3) positions in mm (numpy or torch).
 
         Values under a False ``mask`` are ignored and may be NaN; with no mask,
@@ -248,8 +337,9 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         ``min_rate_ratio`` to ``max_rate_ratio`` times the model's it is repaired frame for frame,
         faster in interleaved phases (``rate_phases``), slower upsampled (``upsampling``); no
         observation is dropped. ``steps`` picks the sampler (the schedule length:
-        DDPM; fewer: DDIM), ``samples`` how many samples are averaged (the
-        uncertainty is their spread). ``denoise`` lets observed joints move;
+        DDPM; fewer: DDIM; only ``offered_steps``), ``samples`` how many samples are averaged. The
+        uncertainty (mm per joint) is the radius of ``config.uncertainty`` (the true position lies within it
+        with that probability) when the model has one, else the samples' spread. ``denoise`` lets observed joints move;
         a ``confidence`` in [0, 1] per joint blends observation and model.
         ``keep_lengths`` moves the repaired joints onto the skeleton's rigid
         lengths (bones measured where both ends were seen exactly, else the
@@ -272,8 +362,8 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         fps = self.config.fps if fps is None else check_fps(fps)
         steps = self.config.default_steps if steps is None else check_count(steps, "steps")
         samples = self.config.default_samples if samples is None else check_count(samples, "samples")
-        if steps > self.config.diffusion_steps:
-            raise PosefixInputError(f"steps must be between 1 and {self.config.diffusion_steps}, got {steps}")
+        if steps not in self.offered_steps():
+            raise PosefixInputError(self._steps_refusal(steps))
         seed = check_seed(seed)
         single = values.ndim == 3
         if single:
@@ -289,7 +379,7 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         if self.config.rigid is not None:
             lengths, stretch, spheres = measured_lengths(self.config.rigid, values, exact, RIGID_TOLERANCE_MM)
             # Joints said to be exact whose bones still stretch are noisy: neither measured nor anchors.
-            stretched = stretch > RIGID_TOLERANCE_MM
+            stretched = (stretch > RIGID_TOLERANCE_MM) & self.runs("stretch-noise-detection")
             noisy = noisy | stretched
         known = observed
         phases = self.rate_phases(fps) if self.upsampling(fps) == 1 else 1
@@ -312,7 +402,7 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         # In place from here on: the samples are the one array that grows with the length.
         draws *= 1 - keep
         draws += keep * clean_values
-        if keep_lengths and self.config.rigid is not None:
+        if keep_lengths and self.config.rigid is not None and self.runs("rigid-projection"):
             lengths = np.where(stretched[:, None], self.config.rigid.reference_lengths, lengths)
             exact = exact & ~stretched[:, None, None]
             projected = enforce_rigid_lengths(repaired, 1 - keep[..., 0], self.config.rigid, lengths=lengths, anchors=exact,
@@ -320,7 +410,7 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
             draws += (projected - repaired)[None]  # every sample moves with the mean: the spread is unchanged
             repaired = projected
         exact_input = ~noisy
-        if (self.end_correction is not None and fps == self.config.fps and exact_input.any()
+        if (self.end_correction is not None and self.runs("end-correction") and fps == self.config.fps and exact_input.any()
                 and len(repaired[0]) >= self.end_correction.config.context):
             # Fitted on exact observations 1/fps apart; a noisy sequence or another rate keeps its repair.
             frames = self.end_correction.config.frames
@@ -328,13 +418,21 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
             repaired[exact_input, -frames:] += shift
             draws[:, exact_input, -frames:] += shift[None]
         check_output(repaired, "the Repairer")
+        # What the uncertainty is made of: the samples' spread, each gap's span and the sequence's noise level
+        # (posefix.models.calibration).
         spread = _spread(draws)
+        span = interpolation_span(known)
+        level = np.broadcast_to(noise_level(values, known)[:, None, None], spread.shape)
+        features = (spread, span, level)
+        if self.config.uncertainty is not None and self.runs("calibrated-uncertainty"):
+            spread = self.config.uncertainty.radius(spread, span, level)
         spread = np.where(keep[..., 0] >= 1, 0.0, spread)  # joints kept exactly have no spread (not rounding noise)
         result = RepairResult(positions=repaired.astype(np.float32), uncertainty=spread.astype(np.float32),
                               samples=draws.astype(np.float32, copy=False))
         if single:
             result = RepairResult(result.positions[0], result.uncertainty[0], result.samples[:, 0])
-        return result
+            features = tuple(f[0] for f in features)
+        return result, features
 
     def repair_batch(self, positions, mask, confidence=None) -> RepairResult:
         return self.repair(positions, mask, confidence=confidence)
@@ -405,7 +503,7 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
             # A joint a window never sees is known to it only through the rest of the body; interpolation across
             # the whole gap, which sees the joint before and after the window, knows it better.
             unseen = ~m.any(axis=1)  # (N, J)
-            if unseen[seen].any():
+            if unseen[seen].any() and self.runs("unseen-joint-interpolation"):
                 across = self._interpolated_windows(cut(fallback()), m, samples, generator)
                 draws = np.where(unseen[None, :, None, :, None], across, draws)
             for j, (b, s) in enumerate(chunk):

@@ -50,6 +50,7 @@ class Task:
 
 
 def _tasks() -> dict[str, Task]:
+    from posefix.train.calibration import CalibrateUncertaintyConfig, calibrate_uncertainty
     from posefix.train.end_correction import FitEndCorrectionConfig, fit_repairer_end_correction
     from posefix.train.forecaster import TrainForecasterConfig
     from posefix.train.forecaster import run as train_forecaster
@@ -64,6 +65,8 @@ def _tasks() -> dict[str, Task]:
         "fit-end-correction": Task(FitEndCorrectionConfig,
                                    lambda c, resume, progress: fit_repairer_end_correction(c, progress=progress), "repairer",
                                    True),
+        "calibrate-uncertainty": Task(CalibrateUncertaintyConfig,
+                                      lambda c, resume, progress: calibrate_uncertainty(c, progress=progress), "repairer", True),
         "train-refiner": Task(TrainRefinerConfig, lambda c, resume, progress: train_refiner(c, resume=resume, progress=progress), "refiner"),
         "train-tcd": Task(TrainTCDConfig, lambda c, resume, progress: train_tcd(c, resume=resume, progress=progress), "tcd"),
         "train-forecaster": Task(TrainForecasterConfig, lambda c, resume, progress: train_forecaster(c, progress=progress), "forecaster"),

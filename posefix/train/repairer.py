@@ -165,6 +165,10 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
         if source.config.window == config.window:
             # The weights predict corrections in the source's units: keep its scales even when the corruptions change.
             norm = source.config.normalisation
+    # Steps an earlier training drew stay learned; the sampler choice is then limited to what was trained.
+    trained_from = config.min_step if source is None else min(config.min_step, source.config.trained_from_step)
+    if config.min_step and sampler.get("default_steps", 1) > 1:
+        sampler["default_steps"] = 1
     if norm is None:
         norm = estimate_normalisation(windows, np.random.default_rng(config.seed), "cmu25", future_frames=config.future_frames,
                                       future_decay=config.future_decay, edge_decay=config.edge_decay, rigid=guess_rigid,
@@ -172,7 +176,8 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
     model = Repairer(RepairerConfig(window=config.window, future_frames=config.future_frames, future_decay=config.future_decay,
                                     edge_decay=config.edge_decay,
                                     network=net_config, normalisation=norm, rigid=rigid, rigid_guess=config.rigid_guess,
-                                    occluded_limbs=occluded_limbs(config.patterns), **sampler))
+                                    occluded_limbs=occluded_limbs(config.patterns), trained_from_step=trained_from,
+                                    **sampler))
     if initial is not None:
         grow_depth(model.network, initial)
     network = model.network.to(device)

@@ -33,7 +33,8 @@ class ChooseSamplerConfig(BaseModel):
     corruption_seed: int = 123
     patterns: list[str] = ["random-joints-0.1", "random-joints-0.4", "leg-arm", "structured-leg"]
     samplers: list[tuple[PositiveInt, PositiveInt]] = Field([(1, 1), (1, 5), (2, 5), (3, 5), (5, 5)],
-                                                            description="(DDIM steps, samples) candidates")
+                                                            description="(DDIM steps, samples) candidates; those the "
+                                                            "model does not offer (Repairer.offered_steps) are skipped")
     threads: PositiveInt | None = None
 
 
@@ -56,22 +57,28 @@ def choose_sampler(config: ChooseSamplerConfig, *, progress: bool = True) -> Pat
     check_patterns(config.patterns)
     model = Repairer.from_pretrained(config.model)
     clean, source = sampler_windows(model, config.data, config.windows)
-    names = [f"{steps}x{samples}" for steps, samples in config.samplers]
+    offered = model.offered_steps()
+    candidates = [(steps, samples) for steps, samples in config.samplers if steps in offered]
+    if not candidates:
+        raise PosefixInputError(f"none of the samplers {config.samplers} is offered by {config.model} "
+                                f"(it answers for steps {offered[:5]}...)")
+    names = [f"{steps}x{samples}" for steps, samples in candidates]
     scores: dict[str, dict[str, float]] = {}
     bar = TrainingProgress(len(config.patterns) * len(names), enabled=progress, unit=" mm", quantity="r-ADE", label="choosing the sampler")
     for pattern in config.patterns:
         observed, mask = corrupt_windows(clean, pattern, model.skeleton, seed=config.corruption_seed)
         scores[pattern] = {}
-        for name, (steps, samples) in zip(names, config.samplers):
+        for name, (steps, samples) in zip(names, candidates):
             repaired = model.repair(observed, mask, steps=steps, samples=samples, seed=0).positions
             scores[pattern][name] = round(r_ade(repaired, clean, ~mask), 2)
             bar.update(1, scores[pattern][name])
     bar.close()
     mean = {name: float(np.mean([scores[p][name] for p in config.patterns])) for name in names}
-    steps, samples = config.samplers[names.index(min(mean, key=mean.get))]
+    steps, samples = candidates[names.index(min(mean, key=mean.get))]
     choice = {"how": f"r-ADE (mm) on {source}, corruption seed {config.corruption_seed}, mean of the samples; "
                      "lowest mean over the patterns chosen",
-              **scores, "chosen": f"{steps} steps x {samples} samples"}
+              **scores, "chosen": f"{steps} steps x {samples} samples",
+              "not offered": [f"{a}x{b}" for a, b in config.samplers if (a, b) not in candidates]}
     model.config = model.config.model_copy(update={"default_steps": steps, "default_samples": samples,
                                                    "training": dict(model.config.training, sampler_choice=choice)})
     return model.save_pretrained(Path(config.out))

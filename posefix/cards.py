@@ -1,0 +1,239 @@
+"""Model cards written from what the package records: a model folder's config and provenance.json (the
+recipe run that made it) and the benchmark's JSON records. Nothing in a card is typed in by hand.
+
+    posefix bench --task repair --json runs/repair.json
+    posefix bench --task speed --json runs/speed.json
+    posefix card runs/cmu25-repairer/final --repair runs/repair.json --speed runs/speed.json
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from posefix.io.atomic import atomic_write
+from posefix.train.recipe import PROVENANCE
+
+
+def markdown_table(records: list[dict], rows: str, columns: str, fmt: str = "{:.1f}") -> str:
+    column_keys = list(dict.fromkeys(r[columns] for r in records))
+    row_keys = list(dict.fromkeys(r[rows] for r in records))
+    cells = {(r[rows], r[columns]): r["value"] for r in records}
+    lines = ["| " + " | ".join([rows] + column_keys) + " |", "|" + "---|" * (len(column_keys) + 1)]
+    for row in row_keys:
+        values = [fmt.format(cells[(row, c)]) if (row, c) in cells else "-" for c in column_keys]
+        lines.append("| " + " | ".join([row] + values) + " |")
+    return "\n".join(lines)
+
+
+# What a card says of each stage's task, from its resolved config.
+def _stage_summary(stage: dict) -> str:
+    c = stage["config"]
+    if stage["task"] == "train-repairer":
+        net = f"`{c['network']}` network, depth {c['depth'] or 8}, width {c['width']}"
+        start = f"from `{Path(c['init']).name}`" if c.get("init") else "from random weights"
+        steps = f"diffusion steps {c['min_step']}-49" if c["min_step"] else "every diffusion step"
+        return (f"{c['iterations']} steps at batch {c['batch_size']} {start}, {net}, lr {c['lr']:g} (warm-up {c['warmup']}, "
+                f"cosine), EMA {c['ema']:g}, {steps}, seed {c['seed']}; patterns drawn: {_mix(c['patterns'])}; playback "
+                f"speeds {', '.join(f'{v:g}' for v in c['speeds'])}; held out: {', '.join(c['held_out']) or 'none'}")
+    if stage["task"] == "choose-sampler":
+        return (f"DDIM steps x samples chosen among {', '.join(f'{a}x{b}' for a, b in c['samplers'])} on {c['windows']} "
+                "train-split windows (table below)")
+    if stage["task"] == "fit-end-correction":
+        return (f"closed-form fit on the model's own repairs of train-split windows (speeds "
+                f"{', '.join(f'{v:g}' for v in c['speeds'])}, seed {c['seed']})")
+    keys = ("iterations", "short_iterations", "long_iterations", "batch_size", "lr", "seed", "init")
+    return ", ".join(f"{k} {c[k]}" for k in keys if k in c and c[k] is not None)
+
+
+def _mix(patterns: list[str]) -> str:
+    return ", ".join(f"{p} {patterns.count(p)} in {len(patterns)}" for p in dict.fromkeys(patterns))
+
+
+def training_section(folder: Path, config: dict) -> str:
+    """The card's training section from provenance.json: the one command, every stage, times, data, code."""
+    provenance = json.loads((folder / PROVENANCE).read_text())
+    machine = provenance["machine"]
+    code = provenance["code"]
+    (root, files), = provenance["data"].items() if len(provenance["data"]) == 1 else (("?", {}),)
+    held_out = {h for s in provenance["stages"] for h in s["config"].get("held_out") or []}
+    overrides = f" with overrides {', '.join(provenance['overrides'])}" if provenance["overrides"] else ""
+    stages = "\n".join(f"  {i}. `{s['name']}` ({s['task']}, {s['wall_time_s'] / 60:.1f} min): {_stage_summary(s)}"
+                       for i, s in enumerate(provenance["stages"], 1))
+    parents = "".join(f"\n- parent: `{name}`, weights sha256 `{sha}`" for name, sha in provenance["parents"].items())
+    commit = f", commit {code['git_commit'][:10]}{' (uncommitted changes)' if code.get('git_dirty') else ''}" if code.get("git_commit") else ""
+    return f"""## Training
+
+- command: `posefix train --recipe {provenance['recipe']} --out runs/{provenance['recipe']}`{overrides}
+  (recipe sha256 `{provenance['recipe_sha256'][:16]}...`; every stage's resolved settings are in `provenance.json`)
+- stages:
+{stages}
+- wall time {provenance['wall_time_s'] / 60:.1f} min in all on {machine['machine']}, {machine['cpus']} CPUs,
+  {machine['torch_threads']} torch threads (torch {machine['torch']}, posefix {code['posefix']}{commit})
+- data: CMU-Mocap train split, {len(files)} files (sha256 of each in `provenance.json`), {len(held_out)} of them held out of
+  training for validation; test files never seen{parents}
+- weights: half precision, sha256 `{config.get('weights_sha256')}`
+"""
+
+
+def write_repairer_card(folder: Path, repair: list[dict], speed: list[dict] | None = None, mirrored: list[dict] | None = None,
+                        limits: tuple[str, ...] = ()) -> Path:
+    """CARD.md of a Repairer folder from its config, its provenance and the benchmark's records."""
+    config = json.loads((folder / "config.json").read_text())
+    ablation = [r for r in repair if r["metric"] == "r-ADE" and " without " in r["method"] and r["kind"] == "deployable"]
+    repair = [r for r in repair if " without " not in r["method"]]
+    rade = [r for r in repair if r["metric"] == "r-ADE"]
+    last_frame = [r for r in repair if r["metric"] == "r-ADE last frame"]
+    observed = [r for r in repair if r["metric"] == "observed error"]
+    value = {(r["method"], r["corruption"]): r["value"] for r in rade}
+    speed = speed or []
+    default = f"ddim {config['default_steps']} steps x {config['default_samples']} samples"
+    default_ms = next((r["value"] for r in speed if r["method"] == default and r["metric"] == "ms/window @ batch 1"), float("nan"))
+    reference_ms = next((r["value"] for r in speed if r["method"].startswith("reference")), float("nan"))
+    training = config.get("training", {})
+    net = config["network"]
+    headline = (f"> r-ADE {value[('repairer', 'random-joints-0.4')]:.1f} mm at random-joints-0.4 (linear interpolation "
+                f"{value[('linear-interp', 'random-joints-0.4')]:.1f}, PCA {value[('pca', 'random-joints-0.4')]:.1f})"
+                + (f"; {default_ms:.0f} ms per window on 2 CPU threads" if speed else ""))
+    rigid = config.get("rigid")
+    rigid_text = (f"The repaired joints are then moved onto the skeleton's rigid lengths, found in the training data: "
+                  f"{len(rigid['pairs'])} joint pairs (bones and rigid bodies; their lengths measured on the input where "
+                  f"both ends are seen exactly) and {len(rigid.get('sphere_joints', []))} joints at a fixed distance from a "
+                  "fixed point of the root-relative body frame (the knees around the hips, the spine around the root)."
+                  if rigid else "")
+    last_frame_text = ("\nThe same, in the last frame of each window only: no later observation to go by, and the frame a "
+                       "forecaster reads most.\n\n" + markdown_table(last_frame, "method", "corruption") + "\n"
+                       if last_frame else "")
+    edge = config.get("edge_decay")
+    guess_text = ("a first guess (linear interpolation inside each gap; a gap at either end of the window continues the "
+                  f"motion of the edge observation, damped by {edge:g} per frame)" if edge else "a linear-interpolation first guess")
+    if config.get("rigid_guess") and rigid:
+        guess_text += (" whose missing joints are first moved onto the rigid lengths below (so that a long gap at a "
+                       "window's end starts near the body, not where a fast motion would carry it)")
+    mirrored_text = ""
+    if mirrored:
+        sides = [r for r in mirrored if r["metric"] == "r-ADE"]
+        command = "posefix bench --task repair " + " ".join(f"--corruption {c}" for c in dict.fromkeys(r["corruption"] for r in sides))
+        limbs = config.get("occluded_limbs") or []
+        both = {"left_arm", "right_arm", "left_leg", "right_leg"} <= set(limbs)
+        how = ("Training hid whole limbs on both sides of the body, so these windows are repaired as they are."
+               if both else
+               f"Training hid only the {' and the '.join(limb.replace('_', ' ') for limb in limbs or ['no limb'])}; a window "
+               "missing more than twice as much on their mirror images is repaired as its mirror image (config "
+               "`occluded_limbs`).")
+        mirrored_text = f"""
+## Occlusions on the other side of the body (`{command}`)
+
+The protocol's whole-limb patterns hide the left arm and the right leg only; `leg-arm-mirrored` and
+`structured-leg-mirrored` hide the right arm and the left leg instead. {how} r-ADE (mm):
+
+{markdown_table(sides, 'method', 'corruption')}
+"""
+    ends, fitted = config.get("end_correction"), training.get("end_correction", {})
+    ends_text = ""
+    if ends:
+        error = fitted.get("last_frame_error_mm", {})
+        drawn = fitted.get("patterns", [])
+        mix = ", ".join(f"{p} {drawn.count(p)} in {len(drawn)}" for p in dict.fromkeys(drawn))
+        ends_text = f"""
+## End correction
+
+A forecaster reads the last frames of the observation most, and there the Repairer continues the motion of
+the joints it cannot see. Its errors there are partly predictable: the missing joints of the last
+{ends['frames']} frames of each window with exact observations are moved by a linear function of the window's
+last {ends['context']} frames (every joint, relative to the last frame), fitted in closed form (ridge
+{ends['ridge']:g}) on the Repairer's own repairs of {fitted.get('fitted_on', '?')}; patterns drawn:
+{mix}. Joints hidden more than {ends['max_gap']} frames at the end, sequences with noisy observations and other
+frame rates keep their repair. In-sample, the last-frame error of the missing joints went
+{error.get('before', float('nan')):.2f} -> {error.get('after', float('nan')):.2f} mm.
+"""
+    limits = "\n## Known limits\n\n" + "\n".join(f"- {limit}" for limit in limits) + "\n" if limits else ""
+    speed_text = f"""## Steps versus error versus time (`posefix bench --task speed`)
+
+2 CPU threads. r-ADE at random-joints-0.4 on all P1 test windows; the reference row is the seed
+paper's network (12 layers, 64 channels, one token per coordinate, DDPM 50 steps), random weights,
+timed in the same run: {reference_ms / default_ms:.0f}x slower than the default ({default}).
+
+{markdown_table(speed, 'method', 'metric')}
+""" if speed else ""
+    ablation_text = ""
+    if ablation:
+        from posefix.models.repairer import INFERENCE_STEPS
+
+        full = [r for r in rade if r["method"] == "repairer" and r["kind"] == "deployable"]
+        steps = "\n".join(f"- `{step}`: {INFERENCE_STEPS[step]}" for step in config.get("inference", []))
+        ablation_text = f"""
+## What each inference step buys (`posefix bench --task repair --ablate`)
+
+The steps around the network, in the order they run (config `inference`):
+
+{steps}
+
+r-ADE (mm), deployable, with one step switched off at a time (a step that cannot act for this model has no row):
+
+{markdown_table(full + ablation, 'method', 'corruption')}
+"""
+    uncertainty_text = ""
+    within = [r for r in repair if r["metric"] == "within uncertainty" and r["method"] == "repairer"]
+    calibration = config.get("uncertainty")
+    if calibration or within:
+        held = calibration.get("held_out_coverage", {}) if calibration else {}
+        rows = [{"method": "held-out train files (fitted there)", "corruption": k, "value": v} for k, v in held.items()]
+        rows += [{"method": "test windows: fraction within", "corruption": r["corruption"], "value": r["value"]} for r in within]
+        rows += [{"method": "test windows: rank correlation", "corruption": r["corruption"], "value": r["value"]}
+                 for r in repair if r["metric"] == "uncertainty rank correlation" and r["method"] == "repairer"]
+        how = (f"the radius within which a repaired joint's true position lies with probability {calibration['coverage']:g}: "
+               "the samples' spread (+ 1 mm) times a factor by gap span and noise level, fitted on "
+               f"{calibration['fitted_on']} (rank correlation with the error there {calibration['rank_correlation']})"
+               if calibration else "the spread of the samples (not calibrated)")
+        uncertainty_text = f"""
+## Uncertainty
+
+The reported uncertainty is {how}. Fraction of the repaired joints whose error is within it, and its
+rank correlation with the error:
+
+{markdown_table(rows, 'method', 'corruption', '{:.2f}')}
+"""
+    sampler = training.get("sampler_choice")
+    sampler_text = ""
+    if sampler:
+        rows = [{"method": f"{p}", "metric": k, "value": v} for p, scores in sampler.items() if isinstance(scores, dict)
+                for k, v in scores.items()]
+        skipped = sampler.get("not offered") or []
+        not_offered = (f" Not offered, because they would call diffusion steps training never drew (config "
+                       f"`trained_from_step` {config.get('trained_from_step', 0)}): {', '.join(skipped)}." if skipped else "")
+        sampler_text = f"""
+## Sampler choice (train-split windows, never the test split)
+
+{sampler['how']}; chosen: {sampler['chosen']}.{not_offered} r-ADE (mm) by DDIM steps x samples:
+
+{markdown_table(rows, 'method', 'metric', '{:.2f}')}
+"""
+    name = json.loads((folder / PROVENANCE).read_text())["recipe"]
+    card = f"""# {name}
+
+{headline}
+
+A conditional-diffusion Repairer for the `{config['skeleton']}` skeleton at {config['fps']:g} fps over
+{config['window']}-frame windows (longer sequences go through blended overlapping windows, shorter ones are
+padded as missing). It diffuses the correction to {guess_text}, scaled by the span of
+each gap, with a `{net['kind']}` denoiser ({net['depth']} layers, width {net['width']}); observed joints are kept
+exactly unless `denoise=True` or a confidence below 1 is given. {rigid_text}
+
+{training_section(folder, config)}
+## Repair benchmark (`posefix bench --task repair`, P1 test windows, {rade[0]['n_windows']} windows)
+
+r-ADE (mm) on the joints missing in the input. Repairer rows are deployable: the mean of
+5 samples from the default sampler. The oracle row picks the best sample per window with the ground truth
+and is not usable at run time.
+
+{markdown_table(rade, 'method', 'corruption')}
+{last_frame_text}
+Error (mm) on observed but noisy joints, before (input) and after repair:
+
+{markdown_table(observed, 'method', 'corruption')}
+
+{speed_text}
+{uncertainty_text}{sampler_text}{ablation_text}{ends_text}{mirrored_text}{limits}"""
+    atomic_write(folder / "CARD.md", lambda tmp: Path(tmp).write_text(card))
+    return folder / "CARD.md"

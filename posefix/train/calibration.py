@@ -1,0 +1,118 @@
+"""Fit a Repairer's uncertainty radius on the train-split files it held out of training (never the test split).
+
+Every benchmark pattern corrupts windows of those files; the Repairer repairs them with its default
+sampler, and each factor of the radius (posefix.models.calibration) is the ``coverage`` quantile of the
+repaired joints' error / (spread + 1 mm) in its bin, each pattern weighed alike.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from pydantic import BaseModel, ConfigDict, Field, PositiveInt
+from scipy.stats import spearmanr
+
+from posefix.bench.repair import corrupt_windows
+from posefix.corrupt import PATTERNS, check_patterns
+from posefix.errors import PosefixInputError
+from posefix.io.dataset import find_data_root, load_split, windows
+from posefix.metrics import joint_errors
+from posefix.models.calibration import SPREAD_FLOOR_MM, UncertaintyCalibration
+from posefix.models.repairer import Repairer
+from posefix.train.progress import TrainingProgress
+
+
+class CalibrateUncertaintyConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    model: str = Field(description="the Repairer (name or folder); it is copied, never edited in place")
+    out: str = Field(description="folder for the Repairer with its calibrated uncertainty")
+    data: str | None = None
+    patterns: list[str] = Field(list(PATTERNS), description="corruptions of the held-out windows")
+    coverage: float = Field(0.9, gt=0, lt=1)
+    stride: PositiveInt = Field(5, description="frames between held-out windows")
+    span_edges: list[int] = Field([1, 2, 3, 5, 8, 13, 21, 34], description="lower edges of the gap-span bins (frames)")
+    noise_edges: list[float] = Field([0.0, 10.0, 50.0, 120.0], description="lower edges of the noise-level bins (mm, "
+                                     "posefix.models.calibration.noise_level)")
+    min_count: PositiveInt = Field(30, description="fewest repaired joints a bin is fitted on (else its row's factor)")
+    seed: int = 0
+    threads: PositiveInt | None = None
+
+
+def held_out_windows(model: Repairer, data: str | None, stride: int) -> tuple[np.ndarray, list[str]]:
+    held_out = model.config.training.get("held_out") or []
+    if not held_out:
+        raise PosefixInputError("this Repairer held no train-split file out of its training; an uncertainty is "
+                                "calibrated on motion the model has not fitted (train it with held_out files)")
+    sequences = [seq for name, seq in load_split(find_data_root(data), "train", fps=model.config.fps,
+                                                 skeleton=model.skeleton) if name in held_out]
+    clean = windows(sequences, model.config.window, stride)
+    if not len(clean):
+        raise PosefixInputError(f"the held-out files {held_out} have no window of {model.config.window} frames")
+    return clean, held_out
+
+
+def weighted_quantile(values: np.ndarray, weights: np.ndarray, q: float) -> float:
+    order = np.argsort(values)
+    cumulative = np.cumsum(weights[order]) / weights.sum()
+    return float(values[order][min(np.searchsorted(cumulative, q), len(values) - 1)])
+
+
+def fit_factors(ratio, span, level, weight, span_edges, noise_edges, q: float, min_count: int) -> list[list[float]]:
+    """[noise bin][span bin] weighted ``q`` quantiles of ``ratio``; a bin with fewer than ``min_count`` entries takes
+    the factor of the span bin below it, or of its noise row pooled (or of every entry, for an empty row)."""
+    rows = np.clip(np.searchsorted(noise_edges, level, side="right") - 1, 0, len(noise_edges) - 1)
+    columns = np.clip(np.searchsorted(span_edges, span, side="right") - 1, 0, len(span_edges) - 1)
+    everything = weighted_quantile(ratio, weight, q)
+    factors = []
+    for r in range(len(noise_edges)):
+        in_row = rows == r
+        pooled = weighted_quantile(ratio[in_row], weight[in_row], q) if in_row.sum() >= min_count else everything
+        row = []
+        for c in range(len(span_edges)):
+            cell = in_row & (columns == c)
+            # Too few entries: the span bin below (a longer gap is never easier), else the row's pooled quantile.
+            row.append(weighted_quantile(ratio[cell], weight[cell], q) if cell.sum() >= min_count else
+                       row[-1] if row else pooled)
+        factors.append(row)
+    return factors
+
+
+def calibrate_uncertainty(config: CalibrateUncertaintyConfig, *, progress: bool = True) -> Path:
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    check_patterns(config.patterns)
+    model = Repairer.from_pretrained(config.model)
+    raw = Repairer(model.config.model_copy(update={"uncertainty": None}), model.network)
+    raw.end_correction = model.end_correction
+    clean, held_out = held_out_windows(model, config.data, config.stride)
+    per_pattern = {}
+    bar = TrainingProgress(len(config.patterns), enabled=progress, unit=" mm", quantity="r-ADE",
+                           label="repairing held-out windows")
+    for i, pattern in enumerate(config.patterns):
+        observed, mask = corrupt_windows(clean, pattern, model.skeleton, seed=config.seed + 1000 * i)
+        result, features = raw._repair(observed, mask, seed=config.seed)
+        missing = ~mask
+        error = joint_errors(result.positions, clean)[missing]
+        per_pattern[pattern] = (error,) + tuple(f[missing] for f in features)  # error, spread, span, level
+        bar.update(1, float(error.mean()) if error.size else float("nan"))
+    bar.close()
+    parts = [p for p in per_pattern.values() if len(p[0])]
+    error, spread, span, level = (np.concatenate([p[k] for p in parts]).astype(np.float64) for k in range(4))
+    weight = np.concatenate([np.full(len(p[0]), 1.0 / len(p[0])) for p in parts])  # every pattern counts alike
+    ratio = error / (spread + SPREAD_FLOOR_MM)
+    factors = fit_factors(ratio, span, level, weight, config.span_edges, config.noise_edges, config.coverage,
+                          config.min_count)
+    calibration = UncertaintyCalibration(coverage=config.coverage, span_edges=config.span_edges,
+                                         noise_edges=config.noise_edges, factors=factors)
+    coverage = {pattern: round(float((e <= calibration.radius(sp, sn, lv)).mean()), 3)
+                for pattern, (e, sp, sn, lv) in per_pattern.items() if len(e)}
+    rank = float(spearmanr(calibration.radius(spread, span, level), error)[0])
+    model.config = model.config.model_copy(update={"uncertainty": calibration.model_copy(update={
+        "held_out_coverage": coverage, "rank_correlation": round(rank, 3),
+        "fitted_on": f"{len(clean)} windows of {model.config.window} frames (stride {config.stride}) from the "
+                     f"{len(held_out)} train-split files held out of training, each with {len(per_pattern)} patterns "
+                     f"(corruption seed {config.seed} + 1000 x pattern index), default sampler"})})
+    return model.save_pretrained(Path(config.out))
