@@ -132,3 +132,29 @@ def test_cli_lists_recipes():
     assert result.exit_code == 0
     for name in QUICK:
         assert name in result.output
+
+
+def test_card_is_written_from_provenance_and_records(few_files, tmp_path):
+    final = run_recipe("cmu25-repairer", tmp_path / "run", overrides=QUICK["cmu25-repairer"], data=str(few_files),
+                       threads=1, progress=False, log=lambda line: None)
+
+    def record(method, metric, value, corruption="random-joints-0.4"):
+        return {"method": method, "corruption": corruption, "metric": metric, "value": value, "n_windows": 189,
+                "seconds": 1.0, "task": "repair", "protocol": "cmu25@25fps", "kind": "deployable"}
+
+    records = [record("linear-interp", "r-ADE", 13.3), record("pca", "r-ADE", 10.3), record("repairer", "r-ADE", 4.4),
+               record("repairer without rigid-projection", "r-ADE", 4.9), record("repairer", "within uncertainty", 0.91),
+               record("repairer", "uncertainty rank correlation", 0.72)]
+    (tmp_path / "repair.json").write_text(json.dumps(records))
+    result = CliRunner().invoke(app, ["card", str(final), "--repair", str(tmp_path / "repair.json")])
+    assert result.exit_code == 0, result.output
+    card = (final / "CARD.md").read_text()
+    assert card.startswith("# cmu25-repairer\n\n> r-ADE 4.4 mm at random-joints-0.4 (linear interpolation 13.3, PCA 10.3)")
+    assert "posefix train --recipe cmu25-repairer" in card and "*.iterations=3" in card  # the overrides are named
+    assert "| repairer without rigid-projection | 4.9 |" in card
+    assert "| test windows: fraction within | 0.91 |" in card and "held-out train files (fitted there)" in card
+    assert "## Sampler choice" in card and json.loads((final / "provenance.json").read_text())["weights_sha256"] in card
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    result = CliRunner().invoke(app, ["card", str(bare), "--repair", str(tmp_path / "repair.json")])
+    assert result.exit_code != 0 and "no provenance.json" in str(result.exception) + result.output

@@ -1,0 +1,130 @@
+"""The Repairer's inference steps are named in its config and can be switched off one at a time; it offers only
+the samplers it was trained for; its calibrated uncertainty is a radius fitted by bin."""
+
+import json
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+from typer.testing import CliRunner
+
+from posefix import Repairer
+from posefix.cli import app
+from posefix.errors import PosefixInputError
+from posefix.models.calibration import UncertaintyCalibration, noise_level
+from posefix.models.repairer import INFERENCE_STEPS, RepairerConfig
+from posefix.rigid import measured_lengths
+from posefix.train.calibration import fit_factors
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    return Repairer.from_pretrained("cmu25")
+
+
+@pytest.fixture(scope="module")
+def occluded(walking):
+    clean = walking.positions[:50].astype(np.float32)
+    mask = np.ones(clean.shape[:2], bool)
+    mask[15:45, 10:16] = False  # a long gap on a few joints
+    mask[::3, 2] = False
+    return clean, mask
+
+
+def _with(model: Repairer, **update) -> Repairer:
+    copy = Repairer(model.config.model_copy(update=update), model.network)
+    copy.end_correction = model.end_correction
+    return copy
+
+
+def test_a_model_trained_at_the_noisiest_step_offers_one_step_only(shipped, occluded):
+    clean, mask = occluded
+    assert shipped.offered_steps() == list(range(1, 51))  # trained on every step
+    noisiest = _with(shipped, trained_from_step=49)
+    assert noisiest.offered_steps() == [1]
+    with pytest.raises(PosefixInputError, match=r"steps=5 is not offered.*49-49.*use steps 1"):
+        noisiest.repair(clean, mask, steps=5)
+    assert np.isfinite(noisiest.repair(clean, mask, steps=1, seed=0).positions).all()
+
+
+def test_every_step_is_listed_in_order_and_unknown_ones_are_refused(shipped):
+    assert shipped.config.inference == list(INFERENCE_STEPS)
+    raw = json.loads(shipped.config.model_dump_json())
+    with pytest.raises(ValidationError, match="unknown inference step 'mirror'"):
+        RepairerConfig.model_validate({**raw, "inference": ["mirror"]})
+    with pytest.raises(ValidationError, match="in that order"):
+        RepairerConfig.model_validate({**raw, "inference": ["end-correction", "rigid-projection"]})
+    with pytest.raises(PosefixInputError, match="unknown inference step"):
+        shipped.without("nothing")
+
+
+def test_switching_off_rigid_projection_lets_bones_stretch(shipped, occluded):
+    clean, mask = occluded
+    rigid = shipped.config.rigid
+    full = shipped.repair(clean, mask, seed=0).positions
+    loose = shipped.without("rigid-projection").repair(clean, mask, seed=0).positions
+    assert "rigid-projection" not in shipped.without("rigid-projection").config.inference
+    reference = measured_lengths(rigid, clean[None], np.ones_like(mask)[None], 1.0)[0][0]
+
+    def stretch(positions):
+        a, b = np.array(rigid.pairs).T
+        return np.abs(np.linalg.norm(positions[:, a] - positions[:, b], axis=-1) - reference).mean()
+
+    assert stretch(full) < 0.3 * stretch(loose)
+    np.testing.assert_array_equal(full[mask], clean[mask])  # observed joints kept either way
+    np.testing.assert_array_equal(loose[mask], clean[mask])
+
+
+def test_active_steps_leave_out_what_a_model_lacks(shipped):
+    assert "calibrated-uncertainty" not in shipped.active_steps()  # it has no calibration
+    assert "mirroring" in shipped.active_steps()  # it was trained on one side's limbs
+    both_sides = _with(shipped, occluded_limbs=["left_arm", "right_leg", "right_arm", "left_leg"])
+    assert "mirroring" not in both_sides.active_steps()
+
+
+def test_noise_level_separates_clean_motion_from_noisy_observations(walking):
+    clean = walking.positions[None, :50].astype(np.float32)
+    mask = np.ones(clean.shape[:3], bool)
+    noisy = clean + np.random.default_rng(0).normal(0, 25, clean.shape).astype(np.float32)
+    assert noise_level(clean, mask)[0] < 10 < 50 < noise_level(noisy, mask)[0]
+
+
+def test_fitted_factors_cover_the_stated_fraction_in_every_bin():
+    rng = np.random.default_rng(0)
+    span = rng.integers(1, 40, 20000)
+    level = np.where(rng.random(20000) < 0.5, 3.0, 80.0)
+    truth = 1.0 + 0.1 * span + (level > 10) * 5.0  # how wide errors are, per entry
+    ratio = np.abs(rng.normal(0, 1, 20000)) * truth
+    factors = fit_factors(ratio, span, level, np.ones(20000), [1, 5, 20], [0.0, 10.0], 0.9, 30)
+    calibration = UncertaintyCalibration(span_edges=[1, 5, 20], noise_edges=[0.0, 10.0], factors=factors)
+    inside = ratio <= calibration.radius(np.zeros(20000), span, level)
+    for low in (3.0, 80.0):
+        for lo, hi in ((1, 5), (5, 20), (20, 40)):
+            cell = (level == low) & (span >= lo) & (span < hi)
+            assert abs(inside[cell].mean() - 0.9) < 0.02
+    assert factors[1][0] > factors[0][0] and factors[0][2] > factors[0][0]  # noisier and longer gaps get wider radii
+
+
+def test_a_calibrated_repairer_reports_the_radius(shipped, occluded):
+    clean, mask = occluded
+    calibration = UncertaintyCalibration(span_edges=[1, 10], noise_edges=[0.0, 10.0], factors=[[2.0, 3.0], [4.0, 5.0]])
+    calibrated = _with(shipped, uncertainty=calibration)
+    result = calibrated.repair(clean, mask, seed=0)
+    spread = calibrated.without("calibrated-uncertainty").repair(clean, mask, seed=0).uncertainty
+    np.testing.assert_array_equal(result.positions, shipped.repair(clean, mask, seed=0).positions)
+    assert (result.uncertainty[mask] == 0).all()
+    long_gap = np.zeros_like(mask)
+    long_gap[20:40, 10:16] = True  # inside the 30-frame gap: span 31, the second span bin
+    np.testing.assert_allclose(result.uncertainty[long_gap], 3.0 * (spread[long_gap] + 1.0), rtol=1e-5)
+
+
+def test_bench_ablate_prints_a_row_per_step(shipped, data_root, tmp_path):
+    out = tmp_path / "ablate.json"
+    result = CliRunner().invoke(app, ["bench", "--task", "repair", "--quick", "--ablate", "--corruption", "structured-leg",
+                                      "--rate", "25", "--data", str(data_root), "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    records = json.loads(out.read_text())
+    rade = {r["method"]: r["value"] for r in records if r["metric"] == "r-ADE" and r["kind"] == "deployable"}
+    assert {f"repairer without {step}" for step in shipped.active_steps()} <= set(rade)
+    assert rade["repairer"] < rade["repairer without rigid-guess"]  # the model was trained from that guess
+    assert any(r["metric"] == "within uncertainty" for r in records)
