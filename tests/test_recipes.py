@@ -2,6 +2,8 @@
 records where its weights came from."""
 
 import json
+import subprocess
+from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
@@ -24,7 +26,15 @@ QUICK = {
     "cmu25-mlp": ["forecaster.iterations=3", "forecaster.width=32", "forecaster.depth=1"],
     "cmu25-refiner": ["refiner.iterations=2", "refiner.strength_windows=4", "refiner.strengths=[0.5,1.0]"],
     "cmu25-tcd": ["tcd.short_iterations=2", "tcd.long_iterations=2"],
+    "h36m17-repairer": ["*.iterations=3", "repairer.depth=1", "repairer.width=32", "repairer.speeds=[1.0]",
+                        "sampler.windows=4", "sampler.samplers=[[1,1],[1,2]]", "uncertainty.min_count=5",
+                        'uncertainty.patterns=["random-joints-0.4","leg-arm"]'],
+    "h36m22-repairer": ["*.iterations=3", "repairer.depth=1", "repairer.width=32", "repairer.speeds=[1.0]",
+                        "sampler.windows=4", "sampler.samplers=[[1,1]]", "uncertainty.min_count=5", "uncertainty.stride=25",
+                        'uncertainty.patterns=["random-joints-0.4"]'],
+    "h36m22-mlp": ["forecaster.iterations=3", "forecaster.width=32", "forecaster.depth=1"],
 }
+PACKED_H36M = Path(__file__).resolve().parents[2] / "shared" / "data" / "h36m"
 LOADERS = {"repairer": Repairer, "refiner": Refiner, "tcd": TCD, "forecaster": MLPForecaster}
 
 
@@ -39,14 +49,33 @@ def few_files(tmp_path_factory, data_root):
     return root
 
 
+@pytest.fixture(scope="module")
+def few_h36m(tmp_path_factory):
+    """A Human3.6M folder with one file of every train subject and of the validation subject S11."""
+    if not (PACKED_H36M / "S1.tar.xz").is_file():
+        pytest.skip(f"no packed Human3.6M at {PACKED_H36M}")
+    unpacked = tmp_path_factory.mktemp("h36m-all")
+    subjects = ["S1", "S6", "S7", "S8", "S9", "S11"]
+    subprocess.run(["bash", str(PACKED_H36M / "unpack.sh"), str(unpacked), *subjects], check=True, capture_output=True)
+    root = tmp_path_factory.mktemp("h36m-few")
+    for subject in subjects:
+        (root / subject).mkdir()
+        (root / subject / "walking_1.txt").symlink_to(unpacked / subject / "walking_1.txt")
+    return root
+
+
 def test_every_shipped_model_has_a_recipe():
-    assert set(available_recipes()) == set(QUICK) == {"cmu25-repairer", "cmu25-mlp", "cmu25-refiner", "cmu25-tcd"}
+    from posefix.hub import available
+
+    assert set(available_recipes()) == set(QUICK)
+    assert {entry["name"] for entry in available()} <= set(QUICK)
 
 
 @pytest.mark.parametrize("name", sorted(QUICK))
-def test_recipe_runs_end_to_end_and_records_provenance(name, few_files, tmp_path):
+def test_recipe_runs_end_to_end_and_records_provenance(name, request, tmp_path):
     recipe, recipe_sha = load_recipe(name)
-    final = run_recipe(name, tmp_path / "run", overrides=QUICK[name], data=str(few_files), threads=1, progress=False,
+    data = request.getfixturevalue("few_h36m" if recipe.skeleton.startswith("h36m") else "few_files")
+    final = run_recipe(name, tmp_path / "run", overrides=QUICK[name], data=str(data), threads=1, progress=False,
                        log=lambda line: None)
     model = LOADERS[recipe.kind].from_pretrained(final)
     provenance = json.loads((final / "provenance.json").read_text())
@@ -57,8 +86,13 @@ def test_recipe_runs_end_to_end_and_records_provenance(name, few_files, tmp_path
                                        for o in QUICK[name]]
     # The data read, file by file, with checksums; parents by the sha256 of their weights.
     (files,) = provenance["data"].values()
-    assert sorted(files) == sorted(f"train/{f}.txt" for f in FILES)
-    assert files["train/walking/walking_1.txt"] == sha256_of(few_files / "train/walking/walking_1.txt")
+    if recipe.skeleton.startswith("h36m"):  # the train subjects and the validation subject S11
+        assert sorted(files) == sorted(f"{s}/walking_1.txt" for s in ("S1", "S6", "S7", "S8", "S9", "S11"))
+        assert model.config.skeleton == recipe.skeleton
+    else:
+        assert sorted(files) == sorted(f"train/{f}.txt" for f in FILES)
+    first = sorted(files)[0]
+    assert files[first] == sha256_of(data / first)
     assert provenance["parents"] == {p: v.sha256 for p, v in recipe.parents.items()}
     for stage in provenance["stages"]:
         assert stage["config"]["out"].startswith(str(tmp_path / "run" / stage["name"]))

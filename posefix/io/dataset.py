@@ -1,9 +1,16 @@
-"""The CMU-Mocap train/test split as canonical sequences and fixed-length windows."""
+"""The data sets posefix trains and benchmarks on (a registry: CMU-Mocap and Human3.6M), their splits as canonical
+sequences, and fixed-length windows.
+
+A data set is found by the skeleton asked for (``dataset_of``): cmu38 and its subsets come from CMU-Mocap,
+h36m32 and its subsets from Human3.6M. Adding a third means one more ``DataSet`` entry, not changes elsewhere.
+"""
 
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -31,21 +38,20 @@ def find_data_root(data: str | os.PathLike | None = None) -> Path:
     )
 
 
-def split_files(root: Path, split: str) -> list[Path]:
-    files = sorted((root / split).glob("*/*.txt"))
-    if not files:
-        raise PosefixInputError(f"{root / split}: no <action>/<action>_<k>.txt files")
-    return files
+def split_files(root: Path, split: str, skeleton: str = "cmu25") -> list[Path]:
+    """The files of ``split`` of the data set ``skeleton`` comes from, sorted."""
+    return dataset_of(skeleton).files(Path(root), split)
 
 
 def load_split(
     root: str | os.PathLike, split: str, *, fps: float = 25.0, skeleton: str = "cmu25", phase: float = 0.0
 ) -> list[tuple[str, Sequence]]:
-    """Every file of ``split`` ("train" or "test") as (action/name, Sequence)."""
-    root = Path(root)
+    """Every file of ``split`` (CMU: "train" or "test"; Human3.6M: "train", "validation" or "test") as
+    (folder/name, Sequence)."""
+    dataset = dataset_of(skeleton)
     return [
-        (file_name(f), read_expmap(f, fps=fps, skeleton=skeleton, format="cmu", phase=phase))
-        for f in split_files(root, split)
+        (file_name(f), read_expmap(f, fps=fps, skeleton=skeleton, format=dataset.format, phase=phase))
+        for f in dataset.files(Path(root), split)
     ]
 
 
@@ -92,3 +98,63 @@ def find_h36m_root(data: str | os.PathLike | None = None, subjects=("S5",)) -> P
 def h36m_actions_with_both(root: Path, subject: str) -> list[str]:
     """The actions of ``subject`` whose two sub-actions are both present (the protocols need both)."""
     return [a for a in H36M_ACTIONS if all((root / subject / f"{a}_{k}.txt").is_file() for k in (1, 2))]
+
+
+# --- the registry ---
+
+def _cmu_files(root: Path, split: str) -> list[Path]:
+    if split not in ("train", "test"):
+        raise PosefixInputError(f"CMU-Mocap has the splits train and test, not {split!r}")
+    files = sorted((root / split).glob("*/*.txt"))
+    if not files:
+        raise PosefixInputError(f"{root / split}: no <action>/<action>_<k>.txt files")
+    return files
+
+
+def _h36m_files(root: Path, split: str) -> list[Path]:
+    if split not in H36M_SPLITS:
+        raise PosefixInputError(f"Human3.6M has the splits {', '.join(H36M_SPLITS)}, not {split!r}")
+    files = [f for subject in H36M_SPLITS[split] for f in sorted((root / subject).glob("*.txt"))]
+    if not files:
+        raise PosefixInputError(f"{root}: no {', '.join(f'{s}/<action>_<1|2>.txt' for s in H36M_SPLITS[split])} files")
+    return files
+
+
+@dataclass(frozen=True)
+class DataSet:
+    name: str
+    title: str
+    format: str  # the exp-map layout of its files (posefix.io.expmap)
+    full_skeleton: str
+    splits: tuple[str, ...]
+    validation: str | None  # the split choices are made on, if the data set has one
+    licence: str
+    find: Callable[..., Path]  # (data, split) -> root folder
+    files: Callable[[Path, str], list[Path]]
+
+
+DATASETS = {
+    "cmu": DataSet("cmu", "CMU-Mocap", "cmu", "cmu38", ("train", "test"), None,
+                   "CMU Graphics Lab Motion Capture Database: free for research, may be included in products, may not be "
+                   "resold as data", lambda data=None, split="train": find_data_root(data), _cmu_files),
+    "h36m": DataSet("h36m", "Human3.6M", "h36m", "h36m32", tuple(H36M_SPLITS), "validation",
+                    "Human3.6M: licensed for non-commercial research only; the data are not redistributed",
+                    lambda data=None, split="train": find_h36m_root(data, subjects=H36M_SPLITS[split]), _h36m_files),
+}
+
+
+def dataset_of(skeleton: str) -> DataSet:
+    """The data set whose skeleton ``skeleton`` is (or is a subset of)."""
+    from posefix import skeletons
+
+    full = skeletons.get(skeleton).full
+    for dataset in DATASETS.values():
+        if dataset.full_skeleton == full:
+            return dataset
+    raise PosefixInputError(f"no data set has the skeleton {skeleton!r} (data sets: "
+                            f"{', '.join(f'{d.name} ({d.full_skeleton} and its subsets)' for d in DATASETS.values())})")
+
+
+def find_root(data: str | os.PathLike | None = None, skeleton: str = "cmu25", split: str = "train") -> Path:
+    """The folder of the data set ``skeleton`` comes from that holds ``split``."""
+    return dataset_of(skeleton).find(data, split)

@@ -1,4 +1,5 @@
-"""Fit a Repairer's uncertainty radius on the train-split files it held out of training (never the test split).
+"""Fit a Repairer's uncertainty radius on motion it never trained on (never the test split): the data set's
+validation split, or the train-split files it held out.
 
 Every benchmark pattern corrupts windows of those files; the Repairer repairs them with its default
 sampler, and each factor of the radius (posefix.models.calibration) is the ``coverage`` quantile of the
@@ -17,11 +18,12 @@ from scipy.stats import spearmanr
 from posefix.bench.repair import corrupt_windows
 from posefix.corrupt import PATTERNS, check_patterns
 from posefix.errors import PosefixInputError
-from posefix.io.dataset import find_data_root, load_split, windows
+from posefix.io.dataset import windows
 from posefix.metrics import joint_errors
 from posefix.models.calibration import SPREAD_FLOOR_MM, UncertaintyCalibration
 from posefix.models.repairer import Repairer
 from posefix.train.progress import TrainingProgress
+from posefix.train.windows import validation_sequences
 
 
 class CalibrateUncertaintyConfig(BaseModel):
@@ -41,17 +43,14 @@ class CalibrateUncertaintyConfig(BaseModel):
     threads: PositiveInt | None = None
 
 
-def held_out_windows(model: Repairer, data: str | None, stride: int) -> tuple[np.ndarray, list[str]]:
-    held_out = model.config.training.get("held_out") or []
-    if not held_out:
-        raise PosefixInputError("this Repairer held no train-split file out of its training; an uncertainty is "
-                                "calibrated on motion the model has not fitted (train it with held_out files)")
-    sequences = [seq for name, seq in load_split(find_data_root(data), "train", fps=model.config.fps,
-                                                 skeleton=model.skeleton) if name in held_out]
-    clean = windows(sequences, model.config.window, stride)
-    if not len(clean):
-        raise PosefixInputError(f"the held-out files {held_out} have no window of {model.config.window} frames")
-    return clean, held_out
+def validation_windows(model: Repairer, data: str | None, stride: int) -> tuple[np.ndarray, str]:
+    found = validation_sequences(data, model.skeleton, model.config.fps, model.config.training.get("held_out", []))
+    if found is None:
+        raise PosefixInputError("this Repairer held no train-split file out of its training and its data set has no "
+                                "validation split; an uncertainty is calibrated on motion the model has not fitted "
+                                "(train it with held_out files)")
+    sequences, where = found
+    return windows(sequences, model.config.window, stride), where
 
 
 def weighted_quantile(values: np.ndarray, weights: np.ndarray, q: float) -> float:
@@ -87,10 +86,10 @@ def calibrate_uncertainty(config: CalibrateUncertaintyConfig, *, progress: bool 
     model = Repairer.from_pretrained(config.model)
     raw = Repairer(model.config.model_copy(update={"uncertainty": None}), model.network)
     raw.end_correction = model.end_correction
-    clean, held_out = held_out_windows(model, config.data, config.stride)
+    clean, where = validation_windows(model, config.data, config.stride)
     per_pattern = {}
     bar = TrainingProgress(len(config.patterns), enabled=progress, unit=" mm", quantity="r-ADE",
-                           label="repairing held-out windows")
+                           label="repairing validation windows")
     for i, pattern in enumerate(config.patterns):
         observed, mask = corrupt_windows(clean, pattern, model.skeleton, seed=config.seed + 1000 * i)
         result, features = raw._repair(observed, mask, seed=config.seed)
@@ -112,7 +111,7 @@ def calibrate_uncertainty(config: CalibrateUncertaintyConfig, *, progress: bool 
     rank = float(spearmanr(calibration.radius(spread, span, level), error)[0])
     model.config = model.config.model_copy(update={"uncertainty": calibration.model_copy(update={
         "held_out_coverage": coverage, "rank_correlation": round(rank, 3),
-        "fitted_on": f"{len(clean)} windows of {model.config.window} frames (stride {config.stride}) from the "
-                     f"{len(held_out)} train-split files held out of training, each with {len(per_pattern)} patterns "
+        "fitted_on": f"{len(clean)} windows of {model.config.window} frames (stride {config.stride}) from "
+                     f"{where}, each with {len(per_pattern)} patterns "
                      f"(corruption seed {config.seed} + 1000 x pattern index), default sampler"})})
     return model.save_pretrained(Path(config.out))

@@ -17,7 +17,7 @@ from pydantic import BaseModel, Field, field_validator
 
 from posefix.corrupt import NOISY_PATTERNS
 from posefix.errors import PosefixInputError
-from posefix.io.dataset import find_data_root
+from posefix.io.dataset import find_root
 from posefix.metrics import joint_errors
 from posefix.models.end_correction import EndCorrectionConfig, fit_end_correction
 from posefix.models.repairer import Repairer
@@ -80,8 +80,8 @@ def fit_repairer_end_correction(config: FitEndCorrectionConfig, *, progress: boo
     held_out = config.held_out if config.held_out is not None else base.config.training.get("held_out", [])
     patterns = config.patterns or exact_patterns(base.config.training.get("patterns", TRAIN_PATTERNS))
     rng = np.random.default_rng(config.seed)
-    clean = training_windows(find_data_root(config.data), length=base.config.window, stride=config.stride,
-                             phases=config.phases, speeds=config.speeds, held_out=held_out)
+    clean = training_windows(find_root(config.data, base.skeleton, "train"), length=base.config.window, stride=config.stride,
+                             phases=config.phases, speeds=config.speeds, held_out=held_out, skeleton=base.skeleton)
     clean = augment(clean, rng, base.skeleton, mirror=True)
     start = time.time()
     bar = TrainingProgress(len(clean), enabled=progress, unit=" mm", quantity="last-frame error", label="repairing for the end correction")

@@ -11,14 +11,15 @@ import torch
 from pydantic import BaseModel, Field, PositiveFloat, PositiveInt
 
 from posefix import skeletons
-from posefix.io.dataset import find_data_root
+from posefix.io.dataset import dataset_of, find_root
 from posefix.models.forecaster import ForecasterConfig, train_forecaster
 from posefix.train.progress import TrainingProgress
 from posefix.train.windows import training_windows
 
 
 class TrainForecasterConfig(BaseModel):
-    data: str | None = Field(None, description="CMU-Mocap folder with train/")
+    data: str | None = Field(None, description="the data set's folder (posefix.io.dataset.find_root)")
+    skeleton: str = Field("cmu25", description="the skeleton to train for; it picks the data set")
     out: str = "runs/forecaster"
     iterations: PositiveInt = 6000
     batch_size: PositiveInt = 64
@@ -37,8 +38,9 @@ def run(config: TrainForecasterConfig, progress: bool = True) -> Path:
     started = time.time()
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
-    windows = training_windows(find_data_root(config.data), length=75, stride=config.stride, phases=config.phases)
-    model_config = ForecasterConfig(width=config.width, depth=config.depth)
+    windows = training_windows(find_root(config.data, config.skeleton, "train"), length=75, stride=config.stride,
+                               phases=config.phases, skeleton=config.skeleton)
+    model_config = ForecasterConfig(skeleton=config.skeleton, width=config.width, depth=config.depth)
     log = open(out / "train.log", "a")
     bar = TrainingProgress(config.iterations, enabled=progress, unit=" mm")
 
@@ -49,11 +51,11 @@ def run(config: TrainForecasterConfig, progress: bool = True) -> Path:
             log.flush()
 
     model = train_forecaster(windows, model_config, iterations=config.iterations, batch_size=config.batch_size, lr=config.lr,
-                             seed=config.seed, mirror_perm=skeletons.get("cmu25").mirror_permutation(), on_step=on_step)
+                             seed=config.seed, mirror_perm=skeletons.get(config.skeleton).mirror_permutation(), on_step=on_step)
     bar.close()
     log.close()
     model.config = model.config.model_copy(update={"training": {
-        "data": "CMU-Mocap train split, clean P1 windows (50 + 25 frames, 25 fps, cmu25), stride "
+        "data": f"{dataset_of(config.skeleton).title} train split, clean windows (50 + 25 frames, 25 fps, {config.skeleton}), stride "
                 f"{config.stride}, phases {config.phases}, mirrored",
         "iterations": config.iterations, "batch_size": config.batch_size, "seed": config.seed,
         "wall_time_s": round(time.time() - started, 1), "machine": f"{platform.machine()}, {torch.get_num_threads()} threads, cpu",

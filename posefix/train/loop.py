@@ -28,7 +28,10 @@ LossFn = Callable[[torch.nn.Module, np.random.Generator, torch.Generator], torch
 class LoopConfig(BaseModel):
     """What every training run is configured with; each model's training config adds its own fields."""
 
-    data: str | None = Field(None, description="CMU-Mocap folder with train/ (default ../shared/data/cmu_mocap)")
+    data: str | None = Field(None, description="the data set's folder (default: CMU-Mocap in ../shared/data/cmu_mocap, "
+                             "Human3.6M in ./data/h36m; posefix.io.dataset.find_root)")
+    skeleton: str = Field("cmu25", description="the skeleton to train for; it picks the data set (cmu25: CMU-Mocap, "
+                          "h36m22 / h36m17: Human3.6M)")
     out: str = "runs/model"
     iterations: PositiveInt = 4000
     batch_size: PositiveInt = 32

@@ -93,6 +93,7 @@ class Recipe(BaseModel):
 
     name: str
     kind: str = Field(description="what the recipe's last stage makes (repairer, refiner, tcd, forecaster)")
+    skeleton: str = Field("cmu25", description="the skeleton every stage trains for; it picks the data set")
     description: str
     parents: dict[str, Parent] = Field({}, description="shipped models the recipe starts from, with the sha256 of their weights")
     stages: list[Stage] = Field(min_length=1)
@@ -209,12 +210,17 @@ def code_version() -> dict:
     return version
 
 
-def data_files(configs: dict[str, BaseModel]) -> dict:
-    """The train-split files the stages read, with their sha256 (every stage reads the train split only)."""
-    from posefix.io.dataset import find_data_root, split_files
+def data_files(skeleton: str, data: str | None) -> dict:
+    """The files the stages may read, with their sha256: the train split of the recipe's data set, and its
+    validation split where it has one (no stage reads a test split)."""
+    from posefix.io.dataset import dataset_of, find_root, split_files
 
-    roots = {str(find_data_root(getattr(c, "data", None))) for c in configs.values() if "data" in type(c).model_fields}
-    return {root: {str(f.relative_to(root)): sha256_of(f) for f in split_files(Path(root), "train")} for root in sorted(roots)}
+    dataset = dataset_of(skeleton)
+    out = {}
+    for split in ("train",) + ((dataset.validation,) if dataset.validation else ()):
+        root = find_root(data, skeleton, split)
+        out.setdefault(str(root), {}).update({str(f.relative_to(root)): sha256_of(f) for f in split_files(root, split, skeleton)})
+    return out
 
 
 def machine_record(threads: int | None) -> dict:
@@ -261,7 +267,8 @@ def run_recipe(name_or_path: str | Path, out: str | Path, *, resume: bool = Fals
     outputs: dict[str, Path] = {}
     configs: dict[str, BaseModel] = {}
     for stage in recipe.stages:
-        configs[stage.name] = resolve_stage(stage, tasks[stage.task], out, outputs, parsed, machine)
+        configs[stage.name] = resolve_stage(stage, tasks[stage.task], out, outputs, parsed,
+                                            {"skeleton": recipe.skeleton, **machine})
         outputs[stage.name] = out / stage.name / "final"  # every stage's model lands there
     parents = check_parents(recipe, configs, outputs)
     started = time.time()
@@ -275,7 +282,7 @@ def run_recipe(name_or_path: str | Path, out: str | Path, *, resume: bool = Fals
             log(f"[{number}/{len(recipe.stages)}] {stage.name}: done earlier ({done['wall_time_s']:.0f} s), kept")
             records.append(done)
             continue
-        _check_folder(folder, resolved, resume)
+        _check_folder(folder, resolved, resume, tasks[stage.task].config)
         log(f"[{number}/{len(recipe.stages)}] {stage.name} ({stage.task}), {time.time() - started:.0f} s into the recipe")
         folder.mkdir(parents=True, exist_ok=True)
         _write_json(folder / "stage.json", resolved)
@@ -297,7 +304,7 @@ def run_recipe(name_or_path: str | Path, out: str | Path, *, resume: bool = Fals
     provenance = {
         "recipe": recipe.name, "recipe_sha256": recipe_sha, "kind": recipe.kind,
         "overrides": [f"{t}.{f}={json.dumps(v)}" for t, f, v in parsed],
-        "parents": parents, "stages": records, "data": data_files(configs), "machine": machine_record(threads),
+        "parents": parents, "stages": records, "data": data_files(recipe.skeleton, data), "machine": machine_record(threads),
         "code": code_version(), "wall_time_s": round(sum(r["wall_time_s"] for r in records), 1),
         "weights_sha256": sha256_of(final / WEIGHTS),
     }
@@ -306,17 +313,20 @@ def run_recipe(name_or_path: str | Path, out: str | Path, *, resume: bool = Fals
     return final
 
 
-def _check_folder(folder: Path, resolved: dict, resume: bool) -> None:
-    """A stage folder left by an earlier run continues only with --resume and with the same settings."""
+def _check_folder(folder: Path, resolved: dict, resume: bool, config_class: type[BaseModel]) -> None:
+    """A stage folder left by an earlier run continues only with --resume and with the same settings (a setting
+    the earlier run's code did not have yet counts as the same when it is at its default)."""
     if not folder.exists() or not any(folder.iterdir()):
         return
     if not resume:
         raise PosefixInputError(f"{folder} is not empty; pass --resume to continue the run, or choose another --out")
+    defaults = json.loads(config_class.model_construct().model_dump_json())
     for name in ("stage.json", "train_config.json"):
         if (folder / name).is_file():
             earlier = json.loads((folder / name).read_text())
-            if _comparable(earlier) != _comparable(resolved):
-                changed = sorted(k for k in set(earlier) | set(resolved) if k not in MACHINE_FIELDS and earlier.get(k) != resolved.get(k))
+            changed = sorted(k for k in set(earlier) | set(resolved) if k not in MACHINE_FIELDS
+                             and earlier.get(k, defaults.get(k)) != resolved.get(k))
+            if changed:
                 raise PosefixInputError(f"{folder} was run with other settings ({', '.join(changed)}); remove it or "
                                         "choose another --out")
             return

@@ -24,7 +24,7 @@ from posefix.baselines import interpolate_missing
 from posefix.diffusion.networks import resize_frames
 from posefix.errors import PosefixInputError
 from posefix.hub import CONFIG, available
-from posefix.io.dataset import find_data_root
+from posefix.io.dataset import dataset_of, find_root
 from posefix.models.refiner import Refiner, RefinerConfig, RefinerNormalisation
 from posefix.models.repairer import Repairer
 from posefix.train.forecasts import FAMILY, GENERIC, draw_forecasts, predictor_forecast
@@ -71,21 +71,22 @@ def _init_kind(init: str) -> str:
     raise PosefixInputError(f"--init {init!r}: not a model folder nor a shipped Repairer or Refiner")
 
 
-def observations(clean: np.ndarray, rng: np.random.Generator, fraction: float) -> np.ndarray:
+def observations(clean: np.ndarray, rng: np.random.Generator, fraction: float, skeleton: str = "cmu25") -> np.ndarray:
     """Clean observations, a ``fraction`` of them corrupted and filled by interpolation."""
     out = clean.copy()
     for i in np.flatnonzero(rng.random(len(clean)) < fraction):
-        corrupted = draw_corruption(clean[i], rng, "cmu25")
+        corrupted = draw_corruption(clean[i], rng, skeleton)
         if corrupted.mask.any():
             out[i] = interpolate_missing(corrupted.positions, corrupted.mask)
     return out.astype(np.float32)
 
 
-def estimate_normalisation(windows: np.ndarray, rng: np.random.Generator, sources, fraction: float, count: int = 2000):
+def estimate_normalisation(windows: np.ndarray, rng: np.random.Generator, sources, fraction: float, count: int = 2000,
+                           skeleton: str = "cmu25"):
     mean_pose = windows.mean(axis=(0, 1))
     position_scale = float(np.sqrt(((windows - mean_pose) ** 2).mean()))
     pick = windows[rng.choice(len(windows), size=min(count, len(windows)), replace=False)]
-    obs = observations(pick[:, :OBSERVED], rng, fraction)
+    obs = observations(pick[:, :OBSERVED], rng, fraction, skeleton)
     # Per source, the RMS error at each future frame; the table is their geometric mean, so that
     # neither the worst source (whose corrections would be huge) nor the best (tiny) sets the scale.
     rms = [np.sqrt(((pick[:, OBSERVED:] - forecast(obs, pick[:, OBSERVED:], rng)) ** 2).mean(axis=(0, 2, 3)))
@@ -123,8 +124,9 @@ def build_refiner(config: TrainRefinerConfig, windows: np.ndarray, sources) -> R
     state = source.network.state_dict()
     if net_config.kind == "frames":
         state = resize_frames(state, OBSERVED + FUTURE)
-    norm = estimate_normalisation(windows, np.random.default_rng(config.seed), sources, config.corrupted_fraction)
-    model = Refiner(RefinerConfig(network=net_config, normalisation=norm, forecasts=list(sources)))
+    norm = estimate_normalisation(windows, np.random.default_rng(config.seed), sources, config.corrupted_fraction,
+                                  skeleton=config.skeleton)
+    model = Refiner(RefinerConfig(skeleton=config.skeleton, network=net_config, normalisation=norm, forecasts=list(sources)))
     model.network.load_state_dict(state)
     return model
 
@@ -152,14 +154,15 @@ def train_refiner(config: TrainRefinerConfig, *, resume: bool = False, progress:
     out = Path(config.out)
     torch.manual_seed(config.seed)
     started = time.time()
-    windows = training_windows(find_data_root(config.data), length=OBSERVED + FUTURE, stride=config.stride, phases=config.phases)
+    windows = training_windows(find_root(config.data, config.skeleton, "train"), length=OBSERVED + FUTURE,
+                               stride=config.stride, phases=config.phases, skeleton=config.skeleton)
     sources = _sources(config)
     model = build_refiner(config, windows, sources)
     network = model.network.to(device)
 
     def loss_fn(net, rng, generator):
-        clean = augment(windows[rng.integers(0, len(windows), config.batch_size)], rng, "cmu25", config.mirror)
-        obs = observations(clean[:, :OBSERVED], rng, config.corrupted_fraction)
+        clean = augment(windows[rng.integers(0, len(windows), config.batch_size)], rng, config.skeleton, config.mirror)
+        obs = observations(clean[:, :OBSERVED], rng, config.corrupted_fraction, config.skeleton)
         forecast = draw_forecasts(obs, clean[:, OBSERVED:], rng, sources)
         return loss_on_batch(model, net, clean, obs, forecast, generator, device)
 
@@ -170,7 +173,7 @@ def train_refiner(config: TrainRefinerConfig, *, resume: bool = False, progress:
     if rank == 0:
         model.network = ema.cpu()
         model.config = model.config.model_copy(update={"training": {
-            "data": "CMU-Mocap train split (protocol P1: 50 + 25 frames, 25 fps, cmu25)",
+            "data": f"{dataset_of(config.skeleton).title} train split (50 + 25 frames, 25 fps, {config.skeleton})",
             "forecasts": list(sources), "initialised_from": config.init,
             "iterations": config.iterations, "batch_size": config.batch_size * world, "processes": world,
             "wall_time_s": round(elapsed, 1), "machine": f"{platform.machine()}, {torch.get_num_threads()} threads, {device}",

@@ -1,4 +1,4 @@
-"""Train a Repairer on the CMU train split (protocol P1: 25 fps, cmu25, 50-frame windows).
+"""Train a Repairer on the train split of the data set its skeleton comes from (25 fps, 50-frame windows by default).
 
 Single process, or data-parallel under ``torchrun`` (gloo on CPU, NCCL on GPU):
 every process draws its own batches, gradients are averaged, rank 0 writes.
@@ -19,7 +19,7 @@ from posefix.baselines import interpolation_span
 from posefix.diffusion import CosineSchedule, NetworkConfig
 from posefix.diffusion.networks import grow_depth, resize_frames
 from posefix.errors import PosefixInputError
-from posefix.io.dataset import find_data_root
+from posefix.io.dataset import dataset_of, find_root
 from posefix.models.repairer import Normalisation, Repairer, RepairerConfig
 from posefix.rigid import RigidLengths, find_rigid_lengths
 from posefix.train.loop import LoopConfig, distributed, fit, training_device
@@ -137,7 +137,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
         torch.set_num_threads(config.threads)
     device = training_device(config.device, rank)
     out = Path(config.out)
-    root = find_data_root(config.data)
+    root = find_root(config.data, config.skeleton, "train")
     torch.manual_seed(config.seed)  # identical initial weights on every rank
     started = time.time()
     source = Repairer.from_pretrained(config.init) if config.init else None
@@ -146,7 +146,8 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
                                 f"{config.init}: a network can be grown from trained weights, not cut")
 
     windows, actions = training_windows(root, length=config.window, stride=config.stride, phases=config.phases,
-                                        speeds=config.speeds, held_out=config.held_out, with_actions=True)
+                                        speeds=config.speeds, held_out=config.held_out, with_actions=True,
+                                        skeleton=config.skeleton)
     weights = balanced_weights(actions) if config.balance_actions else None
     rigid = find_rigid_lengths(windows[::7])
     guess_rigid = rigid if config.rigid_guess else None
@@ -170,10 +171,10 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
     if config.min_step and sampler.get("default_steps", 1) > 1:
         sampler["default_steps"] = 1
     if norm is None:
-        norm = estimate_normalisation(windows, np.random.default_rng(config.seed), "cmu25", future_frames=config.future_frames,
+        norm = estimate_normalisation(windows, np.random.default_rng(config.seed), config.skeleton, future_frames=config.future_frames,
                                       future_decay=config.future_decay, edge_decay=config.edge_decay, rigid=guess_rigid,
                                       patterns=config.patterns)
-    model = Repairer(RepairerConfig(window=config.window, future_frames=config.future_frames, future_decay=config.future_decay,
+    model = Repairer(RepairerConfig(skeleton=config.skeleton, window=config.window, future_frames=config.future_frames, future_decay=config.future_decay,
                                     edge_decay=config.edge_decay,
                                     network=net_config, normalisation=norm, rigid=rigid, rigid_guess=config.rigid_guess,
                                     occluded_limbs=occluded_limbs(config.patterns), trained_from_step=trained_from,
@@ -187,7 +188,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
     def loss_fn(net, rng, generator):
         index = rng.integers(0, len(windows), config.batch_size) if weights is None else rng.choice(len(windows), config.batch_size, p=weights)
         pick = windows[index]
-        batch = repair_batch(augment(pick, rng, "cmu25", config.mirror, config.max_rotation_deg), rng, "cmu25",
+        batch = repair_batch(augment(pick, rng, config.skeleton, config.mirror, config.max_rotation_deg), rng, config.skeleton,
                              future_frames=config.future_frames, future_decay=config.future_decay,
                              edge_decay=config.edge_decay, rigid=guess_rigid, patterns=config.patterns)
         return loss_on_batch(model, net, batch, schedule, generator, device, end_weight=config.end_weight,
@@ -202,7 +203,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
         model.network = ema.cpu()
         model._mean_pose = model._mean_pose.cpu()
         model.config = model.config.model_copy(update={"training": {
-            "data": "CMU-Mocap train split (protocol P1: 25 fps, cmu25)",
+            "data": f"{dataset_of(config.skeleton).title} train split (25 fps, {config.skeleton})",
             "iterations": config.iterations, "batch_size": config.batch_size * world, "processes": world,
             "wall_time_s": round(elapsed, 1), "machine": f"{platform.machine()}, {torch.get_num_threads()} threads, {device}",
             "seed": config.seed, "initialised_from": config.init, "end_weight": config.end_weight,

@@ -2,8 +2,8 @@
 
 Every candidate repairs the same seeded corruptions of the same windows; the one with the lowest mean
 r-ADE over the patterns becomes the model's default, and the scores are recorded in its config.
-Windows come from the files the Repairer held out of its training when it has any (motion it has
-not fitted), else from the whole train split.
+Windows come from motion the Repairer has not fitted (the data set's validation split, or the train-split
+files it held out of training) where there is some, else from the whole train split.
 """
 
 from __future__ import annotations
@@ -17,10 +17,11 @@ from pydantic import BaseModel, ConfigDict, Field, PositiveInt
 from posefix.bench.repair import corrupt_windows
 from posefix.corrupt import check_patterns
 from posefix.errors import PosefixInputError
-from posefix.io.dataset import find_data_root, load_split, windows
+from posefix.io.dataset import find_root, load_split, windows
 from posefix.metrics import r_ade
 from posefix.models.repairer import Repairer
 from posefix.train.progress import TrainingProgress
+from posefix.train.windows import validation_sequences
 
 
 class ChooseSamplerConfig(BaseModel):
@@ -39,15 +40,15 @@ class ChooseSamplerConfig(BaseModel):
 
 
 def sampler_windows(model: Repairer, data: str | None, count: int) -> tuple[np.ndarray, str]:
-    """(N, W, J, 3) clean windows and a sentence saying where they come from."""
-    held_out = set(model.config.training.get("held_out", []))
-    sequences = [seq for name, seq in load_split(find_data_root(data), "train", fps=model.config.fps, skeleton=model.skeleton)
-                 if not held_out or name in held_out]
+    """(N, W, J, 3) clean windows and a sentence saying where they come from: validation motion
+    (posefix.train.windows.validation_sequences) where there is some, else the train split."""
+    found = validation_sequences(data, model.skeleton, model.config.fps, model.config.training.get("held_out", []))
+    if found is None:
+        root = find_root(data, model.skeleton, "train")
+        found = [seq for _, seq in load_split(root, "train", fps=model.config.fps, skeleton=model.skeleton)], "the train split"
+    sequences, where = found
     pool = windows(sequences, model.config.window, 50)
-    if not len(pool):
-        raise PosefixInputError(f"no train-split sequence is long enough for a window of {model.config.window} frames")
     pick = np.random.default_rng(0).choice(len(pool), min(count, len(pool)), replace=False)
-    where = f"the {len(held_out)} train-split files held out of training" if held_out else "the train split"
     return pool[pick], f"{len(pick)} windows of {model.config.window} frames (stride 50, seed 0) from {where}"
 
 

@@ -1,4 +1,4 @@
-"""Training windows from the CMU train split, with augmentation and corruptions drawn per window."""
+"""Training windows from a data set's train split, with augmentation and corruptions drawn per window."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from posefix import skeletons
 from posefix.baselines import first_guess
 from posefix.corrupt import LIMB_OCCLUSIONS, MIRRORED_PATTERNS, PATTERNS, corrupt
 from posefix.errors import PosefixInputError
-from posefix.io.dataset import file_name, load_split, split_files, windows
+from posefix.io.dataset import dataset_of, file_name, find_root, load_split, split_files, windows
 from posefix.models.repairer import NOISY_CONFIDENCE, RIGID_TOLERANCE_MM
 from posefix.rigid import RigidLengths, guess_on_rigid_lengths
 
@@ -38,7 +38,7 @@ def training_windows(root, *, length: int = 50, stride: int = 2, phases=(0.0, 0.
     same movements at other paces, so the velocities a model learns to continue vary more.
     Files named in ``held_out`` (e.g. ``walking/walking_5``) are left out, to validate on motion
     the model has not fitted; a name the train split does not have is refused."""
-    known = {file_name(f) for f in split_files(Path(root), "train")}
+    known = {file_name(f) for f in split_files(Path(root), "train", skeleton)}
     unknown = sorted(set(held_out) - known)
     if unknown:
         raise PosefixInputError(f"held-out file(s) {unknown} are not in the train split; names look like "
@@ -54,6 +54,21 @@ def training_windows(root, *, length: int = 50, stride: int = 2, phases=(0.0, 0.
         raise PosefixInputError(f"no train sequence is long enough for a window of {length} frames")
     stacked = np.concatenate(out)
     return (stacked, np.array(actions)) if with_actions else stacked
+
+
+def validation_sequences(data, skeleton: str, fps: float, held_out=()) -> tuple[list, str] | None:
+    """Motion a model never trained on, to choose its settings on (never the test split): the data set's validation
+    split where it has one (Human3.6M: S11), else the train-split files the model held out; None if neither."""
+    dataset = dataset_of(skeleton)
+    if dataset.validation:
+        root = find_root(data, skeleton, dataset.validation)
+        sequences = [seq for _, seq in load_split(root, dataset.validation, fps=fps, skeleton=skeleton)]
+        return sequences, f"the {dataset.title} {dataset.validation} split"
+    if held_out:
+        root = find_root(data, skeleton, "train")
+        sequences = [seq for name, seq in load_split(root, "train", fps=fps, skeleton=skeleton) if name in held_out]
+        return sequences, f"the {len(held_out)} train-split files held out of training"
+    return None
 
 
 def balanced_weights(actions: np.ndarray) -> np.ndarray:
