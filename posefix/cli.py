@@ -135,8 +135,11 @@ def _repair_stage(method: RepairMethod, model: str):
 
 @app.command()
 def repair(
-    source: Path = typer.Argument(..., help=".npz with missing joints (NaN or mask False)."),
-    output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output .npz (default: SOURCE.repaired.npz)."),
+    sources: list[Path] = typer.Argument(..., help=".npz with missing joints (NaN or mask False); or several files, "
+                                         "folders (every .npz under them) or quoted glob patterns, with -o OUTDIR."),
+    output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output .npz (default: SOURCE.repaired.npz); "
+                                          "with several inputs or a folder, the output folder."),
+    batch_files: int = typer.Option(16, min=1, help="With several inputs: files of one length and rate repaired in one call."),
     model: str = typer.Option("cmu25", "--model", help="Shipped model name (see `posefix models`) or a model folder."),
     method: RepairMethod = typer.Option(RepairMethod.repairer, help="repairer (diffusion), or a baseline: linear, pca."),
     steps: Optional[int] = typer.Option(None, help="Sampler steps: 50 = DDPM, fewer = DDIM (default: the model's)."),
@@ -150,14 +153,28 @@ def repair(
 
     Writes 'positions' (complete), 'observed_mask' (the observation mask used:
     False = repaired) and, for the diffusion Repairer, 'uncertainty' (T, J) in mm.
+
+    Many files: `posefix repair DIR -o OUTDIR` writes OUTDIR/<same relative path>.repaired.npz for every .npz
+    under DIR, with a progress bar; outputs already there are skipped (rerun it after a crash), files that
+    fail are listed at the end and make the exit status 2. Under `torchrun --nproc-per-node N -m posefix.cli
+    repair ...` each process repairs every N-th file.
     """
     from posefix.io import save
 
+    pattern = not sources[0].exists() and any(c in str(sources[0]) for c in "*?[")
+    if len(sources) > 1 or sources[0].is_dir() or pattern:
+        stage = _repair_stage(method, model)
+        if not stage.denoises and denoise:
+            raise PosefixInputError(f"--denoise needs a stage that cleans observed joints; --method {method.value} does not")
+        _repair_many(sources, output, stage, {"steps": steps, "samples": samples, "denoise": denoise}, fps, skeleton,
+                     seed, batch_files)
+        return
+    source = sources[0]
     sequence = _load(source, fps, skeleton)
     stage = _repair_stage(method, model)
-    options = {"steps": steps, "samples": samples, "denoise": denoise, "skeleton": sequence.skeleton}
     if not stage.denoises and denoise:
         raise PosefixInputError(f"--denoise needs a stage that cleans observed joints; --method {method.value} does not")
+    options = {"steps": steps, "samples": samples, "denoise": denoise, "skeleton": sequence.skeleton}
     result = stage.repair(sequence.positions, sequence.mask, confidence=sequence.confidence, fps=sequence.fps, seed=seed,
                           **{key: value for key, value in options.items() if key in stage.options})
     output = output or _default_output(source, "repaired")
@@ -165,6 +182,34 @@ def repair(
     repaired = sequence.with_positions(result.positions, np.ones_like(sequence.mask))
     save(output, repaired, source=source, observed_mask=_provenance(sequence), **extra)
     console.print(f"wrote {output}: {int((~sequence.mask).sum())} missing joints filled with {method.value}")
+
+
+def _repair_many(sources, output, stage, options, fps, skeleton, seed, batch_files) -> None:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from posefix.batch import find_inputs, repair_files, shard
+
+    if output is None:
+        raise PosefixInputError("several inputs need -o OUTDIR, the folder the repaired files go to")
+    if output.exists() and not output.is_dir():
+        raise PosefixInputError(f"{output} is a file; with several inputs -o names a folder")
+    inputs = find_inputs(sources)
+    rank, world = shard()
+    mine = len(inputs[rank::world])
+    columns = (TextColumn("repairing"), BarColumn(), MofNCompleteColumn(), TextColumn("files"), TimeRemainingColumn())
+    with Progress(*columns, console=err_console, transient=True) as progress:
+        bar = progress.add_task("files", total=mine)
+        report = repair_files(inputs, output, stage, options={k: v for k, v in options.items() if k in stage.options},
+                              fps=fps, skeleton=skeleton, seed=seed, batch_files=batch_files,
+                              on_file=lambda path, state: progress.advance(bar))
+    who = f" (process {rank + 1} of {world})" if world > 1 else ""
+    console.print(f"repaired {len(report.done)} file(s) into {output}{who}, skipped {len(report.skipped)} already there, "
+                  f"{len(report.failed)} failed; {report.seconds:.1f} s, "
+                  f"{report.windows / max(report.seconds, 1e-9):.1f} windows/s", highlight=False)
+    for path, why in report.failed.items():
+        err_console.print(f"[red]failed:[/red] {path}: {why}", highlight=False)
+    if report.failed:
+        raise typer.Exit(2)
 
 
 @app.command()
