@@ -67,24 +67,67 @@ def _default_output(source: Path, tag: str) -> Path:
 
 @app.command()
 def convert(
-    source: Path = typer.Argument(..., help="CMU (117 columns) or Human3.6M (99 columns) exp-map text file."),
+    source: Path = typer.Argument(..., help="CMU (117 columns) or Human3.6M (99 columns) exp-map text file, or 3D pose "
+                                  "estimator keypoints: .npy / .npz / .json of (frames, joints, 3), or (frames, joints, 4) "
+                                  "with a confidence in [0, 1] last."),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output .npz (default: SOURCE with .npz)."),
-    fps: float = typer.Option(25.0, help="Frame rate to resample to (CMU files are 120 Hz, Human3.6M 50 Hz)."),
-    skeleton: Optional[str] = typer.Option(None, help="Joint subset: cmu38/cmu25 or h36m32/h36m22/h36m17 (default cmu25 / h36m22)."),
-    format: Optional[str] = typer.Option(None, "--format", help="cmu or h36m; recognised from the column count when left out."),
+    fps: Optional[float] = typer.Option(None, help="Exp-map files: the rate to resample to (default 25; CMU files are 120 Hz, "
+                                        "Human3.6M 50 Hz). Keypoints: the rate they were recorded at, when the file does not say."),
+    skeleton: Optional[str] = typer.Option(None, help="Exp-map files: joint subset, cmu38/cmu25 or h36m32/h36m22/h36m17 "
+                                           "(default cmu25 / h36m22). Keypoints are always written as h36m17."),
+    format: Optional[str] = typer.Option(None, "--format", help="Exp-map files: cmu or h36m; recognised from the column count when left out."),
+    layout: Optional[str] = typer.Option(None, "--from", help="Keypoints: their joint layout, h36m17 (the order VideoPose3D, "
+                                         "MotionBERT and mmpose write) or mediapipe33 (BlazePose world landmarks); "
+                                         "recognised from the joint count when left out."),
+    units: Optional[str] = typer.Option(None, help="Keypoints: m, cm, mm, or normalised (MotionBERT's image units, scaled "
+                                        "to Human3.6M's mean leg length); recognised from the leg length when left out."),
+    up: Optional[str] = typer.Option(None, help="Keypoints: y (y up), -y (y down, camera axes) or z (z up, world axes); "
+                                     "recognised from the pelvis-to-head direction when left out."),
+    swap_sides: bool = typer.Option(False, "--swap-sides", help="Keypoints: swap the left and right labels (a frequent "
+                                    "mistake in joint mappings; the conversion says when the knees bend backwards)."),
 ):
-    """Convert an exp-map text file to canonical positions (mm, root-relative, y up)."""
-    from posefix.io import read_expmap, save
+    """Convert an exp-map text file or 3D pose estimator keypoints to canonical positions (mm, root-relative, y up).
 
+    Keypoints keep their root trajectory in 'root_mm' and their confidences in 'confidence'; every assumption
+    made (layout, units, axes) is printed, and left/right labels that look swapped are reported.
+    """
+    from posefix.io import read_expmap, save
     from posefix.validate import check_fps
 
+    if source.suffix.lower() in (".npy", ".npz", ".json"):
+        _convert_keypoints(source, output, fps, layout, units, up, swap_sides)
+        return
     if format not in (None, "cmu", "h36m"):
         raise PosefixInputError(f"--format must be cmu or h36m, got {format!r}")
-    fps = check_fps(fps, "--fps")
+    fps = check_fps(25.0 if fps is None else fps, "--fps")
     sequence = read_expmap(source, fps=fps, skeleton=skeleton, format=format)
     output = output or source.with_suffix(".npz")
     save(output, sequence, source=source)
     console.print(f"wrote {output}: {sequence.num_frames} frames at {fps:g} fps, skeleton {sequence.skeleton}")
+
+
+def _convert_keypoints(source, output, fps, layout, units, up, swap_sides) -> None:
+    from posefix.io import save
+    from posefix.io.keypoints import read_keypoints, to_canonical
+    from posefix.sequence import Sequence
+    from posefix.validate import check_fps
+
+    keypoints = read_keypoints(source)
+    rate = fps if fps is not None else keypoints.fps
+    if rate is None:
+        raise PosefixInputError(f"{source} does not say its frame rate; pass --fps (the rate the video or stream ran at)")
+    canonical = to_canonical(keypoints, layout=layout, units=units, up=up, swap_sides=swap_sides)
+    sequence = Sequence(positions=canonical.positions, fps=check_fps(rate, "--fps"), skeleton="h36m17",
+                        mask=canonical.mask, confidence=canonical.confidence)
+    output = output or source.with_suffix(".npz")
+    if output.suffix != ".npz":
+        raise PosefixInputError(f"{output}: the output is a .npz")
+    save(output, sequence, source=source, root_mm=canonical.root_mm)
+    for note in canonical.notes:
+        err_console.print(f"[yellow]note:[/yellow] {note}", highlight=False)
+    missing = int((~canonical.mask).sum())
+    console.print(f"wrote {output}: {sequence.num_frames} frames at {rate:g} fps, h36m17, {missing} joints missing",
+                  highlight=False)
 
 
 @app.command("corrupt")
