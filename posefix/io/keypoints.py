@@ -166,8 +166,9 @@ def leg_length(positions: np.ndarray) -> float:
 
 
 def reference_leg_length_mm() -> float:
-    offsets = np.asarray(skeletons.get("h36m17").offsets_mm)
-    return float(sum(np.linalg.norm(offsets[b]) for _, b in LEG_BONES))
+    subset = skeletons.get("h36m17")
+    offsets = np.asarray(skeletons.get(subset.full).offsets_mm)  # each leg joint's parent is the one above it there too
+    return float(sum(np.linalg.norm(offsets[subset.full_indices[b]]) for _, b in LEG_BONES))
 
 
 def detect_units(positions: np.ndarray) -> tuple[str | None, str]:
