@@ -16,11 +16,13 @@ from posefix.models import TCD, Refiner, Repairer
 from posefix.pipeline import Pipeline, PipelineResult
 from posefix.sequence import Sequence
 from posefix.stages import Predictor, RefineStage, RepairResult, RepairStage
+from posefix.stream import Stream, StreamFrame
 
 __version__ = "0.1.0"
 
 __all__ = [
     "LinearInterpolation", "PCACompletion", "Pipeline", "PipelineResult", "PosefixError", "PosefixInputError",
-    "PosefixWeightsError", "Predictor", "RefineStage", "Refiner", "Repairer", "RepairResult", "RepairStage", "Sequence", "TCD",
+    "PosefixWeightsError", "Predictor", "RefineStage", "Refiner", "Repairer", "RepairResult", "RepairStage", "Sequence", "Stream",
+    "StreamFrame", "TCD",
     "adapters", "dropin", "load", "read_expmap", "save",
 ]

@@ -178,8 +178,14 @@ def _repair_stage(method: RepairMethod, model: str):
 
 @app.command()
 def repair(
-    sources: list[Path] = typer.Argument(..., help=".npz with missing joints (NaN or mask False); or several files, "
-                                         "folders (every .npz under them) or quoted glob patterns, with -o OUTDIR."),
+    sources: Optional[list[Path]] = typer.Argument(None, help=".npz with missing joints (NaN or mask False); or several "
+                                                   "files, folders (every .npz under them) or quoted glob patterns, with "
+                                                   "-o OUTDIR. None with --stream."),
+    stream: bool = typer.Option(False, "--stream", help="Read frames from standard input, one at a time (JSON lines: a "
+                                "list of [x, y, z] or null per joint, or {\"positions\": ..., \"confidence\": ...}; or "
+                                "successive .npy arrays of (joints, 3) with --stream-format npy), and write each repaired "
+                                "frame to standard output at once, using no later frame."),
+    stream_format: str = typer.Option("json", help="With --stream: json (JSON lines) or npy."),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output .npz (default: SOURCE.repaired.npz); "
                                           "with several inputs or a folder, the output folder."),
     batch_files: int = typer.Option(16, min=1, help="With several inputs: files of one length and rate repaired in one call."),
@@ -204,6 +210,14 @@ def repair(
     """
     from posefix.io import save
 
+    if stream:
+        if sources:
+            raise PosefixInputError("--stream reads standard input; leave out the input files")
+        _repair_stream(_repair_stage(method, model), stream_format, fps, samples, {"steps": steps, "denoise": denoise},
+                       seed)
+        return
+    if not sources:
+        raise PosefixInputError("name the file(s) to repair, or pass --stream to read frames from standard input")
     pattern = not sources[0].exists() and any(c in str(sources[0]) for c in "*?[")
     if len(sources) > 1 or sources[0].is_dir() or pattern:
         stage = _repair_stage(method, model)
@@ -225,6 +239,62 @@ def repair(
     repaired = sequence.with_positions(result.positions, np.ones_like(sequence.mask))
     save(output, repaired, source=source, observed_mask=_provenance(sequence), **extra)
     console.print(f"wrote {output}: {int((~sequence.mask).sum())} missing joints filled with {method.value}")
+
+
+def _repair_stream(stage, stream_format: str, fps, samples, options, seed) -> None:
+    import json as json_lib
+
+    from posefix.stream import Stream
+
+    if stream_format not in ("json", "npy"):
+        raise PosefixInputError(f"--stream-format must be json or npy, got {stream_format!r}")
+    live = Stream(stage, fps=fps, samples=samples if samples is not None else 1, seed=0 if seed is None else seed,
+                  **{k: v for k, v in options.items() if k in stage.options and v is not None})
+    source, sink = sys.stdin.buffer, sys.stdout.buffer
+    for index, (frame, confidence) in enumerate(_stream_frames(source, stream_format)):
+        out = live.push(frame, confidence)
+        if stream_format == "npy":
+            np.lib.format.write_array(sink, out.position.astype(np.float32))
+        else:
+            record = {"frame": index, "positions": np.round(out.position.astype(np.float64), 2).tolist(),
+                      "uncertainty": None if out.uncertainty is None else np.round(out.uncertainty.astype(np.float64), 2).tolist()}
+            sink.write((json_lib.dumps(record) + "\n").encode())
+        sink.flush()
+
+
+def _stream_frames(source, stream_format: str):
+    import json as json_lib
+
+    if stream_format == "npy":
+        number = 0
+        while source.peek(1)[:1]:
+            number += 1
+            try:
+                # Read header and data by length: a pipe has no file position for numpy's own reader.
+                version = np.lib.format.read_magic(source)
+                read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+                shape, fortran, dtype = read_header(source)
+                if dtype.hasobject:
+                    raise ValueError("object arrays are not frames")
+                data = source.read(int(np.prod(shape)) * dtype.itemsize)
+                frame = np.frombuffer(data, dtype=dtype).reshape(shape, order="F" if fortran else "C")
+            except ValueError as exc:
+                raise PosefixInputError(f"standard input array {number}: not a .npy frame ({exc})") from None
+            yield frame.astype(np.float32), None
+        return
+    for number, line in enumerate(source, 1):
+        if not line.strip():
+            continue
+        try:
+            record = json_lib.loads(line)
+        except json_lib.JSONDecodeError as exc:
+            raise PosefixInputError(f"standard input line {number}: not JSON ({exc})") from None
+        positions, confidence = (record.get("positions"), record.get("confidence")) if isinstance(record, dict) else (record, None)
+        try:
+            frame = np.array([[np.nan] * 3 if joint is None else joint for joint in positions], dtype=np.float32)
+        except (TypeError, ValueError):
+            raise PosefixInputError(f"standard input line {number}: a frame is a list of [x, y, z] or null per joint") from None
+        yield frame, None if confidence is None else np.asarray(confidence, np.float32)
 
 
 def _repair_many(sources, output, stage, options, fps, skeleton, seed, batch_files) -> None:
@@ -319,6 +389,7 @@ def plot(
 
 class Task(str, Enum):
     repair = "repair"
+    stream = "stream"
     forecast = "forecast"
     pipeline = "pipeline"
     speed = "speed"
@@ -332,7 +403,8 @@ def bench(
                                  "32 joints, published rows beside), h36m17@25fps (Setting-C: 25 + 25 frames, 17 joints) "
                                  "or cmu-literature (CMU test files at 60 Hz, 10 + 25 frames called 40 ms apart, code "
                                  "units, 38 joints: only to compare with published tables)."),
-    task: Task = typer.Option(Task.repair, help="repair: r-ADE per corruption; forecast: MPJPE per horizon of every "
+    task: Task = typer.Option(Task.repair, help="repair: r-ADE per corruption; stream: per-frame latency and causal error "
+                              "of live repair (posefix.Stream); forecast: MPJPE per horizon of every "
                               "predictor and TCD, raw / repaired / repaired and refined; pipeline: the same for one "
                               "--predictor; speed: repair timings versus steps; long: time and peak memory of one "
                               "repair against the sequence's length (--length)."),
@@ -389,14 +461,27 @@ def bench(
             write_json(records, json_path)
             console.print(f"wrote {len(records)} records to {json_path}")
         return
-    windows = protocol_windows(protocol, data, task="repair" if task in (Task.repair, Task.speed) else "forecast", quick=quick)
+    windows = protocol_windows(protocol, data, task="repair" if task in (Task.repair, Task.speed, Task.stream) else "forecast",
+                               quick=quick)
     model, refiner, tcd = (_shipped_or(choice, kind, windows.skeleton, windows.fps)
                            for choice, kind in ((model, "repairer"), (refiner, "refiner"), (tcd, "tcd")))
     repairer = None if model == "none" else _repair_stage(RepairMethod.repairer, model)
     actions = f", {len(set(windows.groups))} actions: {', '.join(dict.fromkeys(windows.groups))}" if windows.groups is not None else ""
     console.print(f"{protocol}: {len(windows.windows)} test windows{' (quick subset)' if quick else ''}{actions}")
     with Progress(console=err_console, transient=True) as progress:
-        if task == Task.repair:
+        if task == Task.stream:
+            from posefix.bench.stream import STREAM_PATTERNS, run_stream_bench
+
+            if repairer is None:
+                raise PosefixInputError("--task stream plays a Repairer frame by frame; pass --model")
+            chosen = patterns if corruption else list(STREAM_PATTERNS)
+            bar = progress.add_task("stream", total=len(chosen))
+            # One sample a frame, the Stream's default: the latency a live loop gets.
+            records = run_stream_bench(windows, repairer, patterns=chosen, every=2 if quick else 10, seed=seed,
+                                       samples=1, on_progress=lambda: progress.advance(bar))
+            tables = [report.pivot_table(records, "live repair, frame by frame (posefix.Stream, 1 sample, batch 1, "
+                                         "2 threads)", rows="corruption", columns="metric")]
+        elif task == Task.repair:
             from posefix.bench.repair import run_repair_bench
 
             from posefix.bench.protocols import p1_windows

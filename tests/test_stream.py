@@ -1,0 +1,99 @@
+"""Live repair: one frame at a time, causal, bounded, from Python and from standard input."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from posefix import Repairer, Stream
+from posefix.adapters import ZeroVelocity
+from posefix.errors import PosefixInputError
+
+
+@pytest.fixture(scope="module")
+def repairer():
+    return Repairer.from_pretrained("cmu25")
+
+
+@pytest.fixture(scope="module")
+def occluded(walking):
+    frames = walking.positions[:80].copy()
+    frames[::4, 10] = np.nan  # the left hand flickers
+    frames[40:55, 20:23] = np.nan  # a foot lost for 15 frames
+    return frames
+
+
+def test_each_frame_is_repaired_from_the_past_only(repairer, occluded):
+    first, second = Stream(repairer), Stream(repairer)
+    other_future = occluded.copy()
+    other_future[50:] = occluded[50:] + 300.0  # what comes later differs
+    for t in range(60):
+        a, b = first.push(occluded[t]), second.push(other_future[t])
+        if t < 50:
+            np.testing.assert_array_equal(a.position, b.position)
+        assert np.isfinite(a.position).all()
+        seen = np.isfinite(occluded[t]).all(axis=-1)
+        np.testing.assert_array_equal(a.position[seen], occluded[t][seen])  # observed joints kept
+    assert len(first.held()[0]) == repairer.config.window  # memory bounded by the window
+
+
+def test_the_newest_frame_is_repaired_close_to_the_offline_repair(repairer, occluded, walking):
+    live = Stream(repairer)
+    errors = []
+    for t in range(len(occluded)):
+        out = live.push(occluded[t])
+        missing = ~np.isfinite(occluded[t]).all(axis=-1)
+        if missing.any() and t >= 10:
+            errors.append(np.linalg.norm(out.position[missing] - walking.positions[t][missing], axis=-1).mean())
+    assert np.mean(errors) < 60.0  # mm, from the past alone (a foot hidden for 0.6 s included)
+
+
+def test_stream_forecasts_from_the_frames_held(repairer, occluded):
+    live = Stream(repairer)
+    for t in range(60):
+        live.push(occluded[t])
+    forecast = live.forecast(ZeroVelocity("cmu25"), 10)
+    assert forecast.shape == (10, 25, 3) and np.isfinite(forecast).all()
+
+
+def test_bad_frames_are_refused(repairer):
+    live = Stream(repairer)
+    live.push(np.zeros((25, 3)))
+    with pytest.raises(PosefixInputError, match="25 joints a frame"):
+        live.push(np.zeros((17, 3)))
+    with pytest.raises(PosefixInputError, match=r"\(joints, 3\)"):
+        live.push(np.zeros((25, 2)))
+    with pytest.raises(PosefixInputError, match=r"in \[0, 1\]"):
+        live.push(np.zeros((25, 3)), confidence=np.full(25, 2.0))
+    with pytest.raises(PosefixInputError, match="no option"):
+        Stream(repairer, nonsense=1)
+
+
+def test_repair_stream_reads_standard_input_and_writes_each_frame(occluded):
+    lines = "".join(json.dumps([None if not np.isfinite(j).all() else j.tolist() for j in frame]) + "\n"
+                    for frame in occluded[:30])
+    result = subprocess.run([sys.executable, "-m", "posefix.cli", "repair", "--stream"], input=lines, capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 0, result.stderr[-2000:]
+    records = [json.loads(line) for line in result.stdout.splitlines()]
+    assert [r["frame"] for r in records] == list(range(30))
+    assert np.isfinite(np.array(records[-1]["positions"])).all() and len(records[-1]["positions"]) == 25
+    bad = subprocess.run([sys.executable, "-m", "posefix.cli", "repair", "--stream"], input="[[1, 2, 3]\n",
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "line 1: not JSON" in bad.stderr
+
+
+def test_repair_stream_npy(occluded, tmp_path):
+    import io
+
+    buffer = io.BytesIO()
+    for frame in occluded[:20]:
+        np.lib.format.write_array(buffer, frame.astype(np.float32))
+    result = subprocess.run([sys.executable, "-m", "posefix.cli", "repair", "--stream", "--stream-format", "npy"],
+                            input=buffer.getvalue(), capture_output=True, timeout=120)
+    assert result.returncode == 0, result.stderr[-2000:]
+    out = io.BytesIO(result.stdout)
+    frames = [np.lib.format.read_array(out) for _ in range(20)]
+    assert all(f.shape == (25, 3) and np.isfinite(f).all() for f in frames)
