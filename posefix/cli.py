@@ -506,6 +506,12 @@ def bench(
                 records += run_repair_bench(at_rate, methods, patterns=patterns, samples=samples, steps=steps, seed=seed,
                                             on_progress=lambda: progress.advance(bar),
                                             suffix="" if fps == windows.fps else f" @ {fps:g} fps")
+            from posefix.bench.published import published_repair_rows
+            from posefix.bench.records import Record
+
+            for label, kind, values in published_repair_rows(protocol):
+                records += [Record(label, pattern, "r-ADE", value, n_windows=0, seconds=0.0, task="repair",
+                                   protocol=protocol, kind=kind) for pattern, value in values.items() if pattern in patterns]
             tables = report.repair_tables(records)
         elif task in (Task.forecast, Task.pipeline):
             from posefix.adapters import ConstantVelocity, ZeroVelocity, load_predictor

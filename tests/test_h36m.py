@@ -91,3 +91,23 @@ def test_setting_c_scores_its_17_joints_without_pasting(h36m_root):
     subset = replace(setting_c, windows=setting_c.windows[walking], groups=setting_c.groups[walking], full=setting_c.full[walking])
     ours = protocol_mpjpe(subset, forecast[walking], (1000,))
     assert ours[1000] == pytest.approx(mpjpe_per_frame(forecast[walking], setting_c.target[walking])[-1])
+
+
+def test_setting_c_repair_table_sets_the_published_rows_beside(h36m_root, tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from posefix.cli import app
+
+    out = tmp_path / "repair.json"
+    result = CliRunner().invoke(app, ["bench", "--protocol", "h36m17@25fps", "--task", "repair", "--quick", "--model", "none",
+                                      "--corruption", "random-joints-0.1", "--corruption", "leg-arm", "--data", str(h36m_root),
+                                      "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    rows = {(r["method"], r["corruption"]): r for r in json.loads(out.read_text()) if r["metric"] == "r-ADE"}
+    oracle = rows[("published: DePOSit oracle best-of-5 (DePOSit, ICRA 2023)", "random-joints-0.1")]
+    assert oracle["value"] == 2.2 and oracle["kind"] == "published oracle best-of-5"
+    assert rows[("published: MT-GCN (DePOSit, ICRA 2023)", "random-joints-0.1")]["value"] == 8.6
+    assert ("published: MT-GCN (DePOSit, ICRA 2023)", "leg-arm") not in rows  # nothing published for that pattern
+    assert rows[("linear-interp", "random-joints-0.1")]["value"] == pytest.approx(3.1, abs=0.2)

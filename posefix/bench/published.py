@@ -1,4 +1,4 @@
-"""Published forecasting figures the tables set beside posefix's own, labelled with their source.
+"""Published figures the tables set beside posefix's own, labelled with their source.
 
 MPJPE in mm at 80 / 320 / 560 / 720 / 880 / 1000 ms on Human3.6M, protocol ``h36m22@25fps`` (Setting-B,
 256 windows per action), from the DePOSit paper's appendix table (per action) and averaged here over the
@@ -60,3 +60,20 @@ def published_rows(protocol: str, actions) -> list[tuple[str, str, dict[int, flo
             kind = "published oracle best-of-5" if "oracle" in name else "published"
             rows.append((f"published: {name} ({SOURCE}, 11 actions)", kind, dict(zip(HORIZONS, values))))
     return rows
+
+
+# r-ADE (mm) on Human3.6M Setting-C (h36m17@25fps) with 10 / 20 / 30 / 40% of joints missing at random, from the
+# seed paper's repair table: its figures are the best of 5 samples (an oracle), MT-GCN's deterministic.
+REPAIR_PATTERNS = ("random-joints-0.1", "random-joints-0.2", "random-joints-0.3", "random-joints-0.4")
+H36M17_REPAIR = {
+    "DePOSit oracle best-of-5": (2.2, 2.3, 2.6, 2.9),
+    "MT-GCN": (8.6, 13.7, 18.7, 24.5),
+}
+
+
+def published_repair_rows(protocol: str) -> list[tuple[str, str, dict[str, float]]]:
+    """(label, kind, {pattern: r-ADE mm}) rows for ``protocol``; none where nothing is published."""
+    if protocol != "h36m17@25fps":
+        return []
+    return [(f"published: {name} (DePOSit, ICRA 2023)", "published oracle best-of-5" if "oracle" in name else "published",
+             dict(zip(REPAIR_PATTERNS, values))) for name, values in H36M17_REPAIR.items()]
