@@ -67,7 +67,8 @@ def test_convert_corrupt_repair_predict_plot(tmp_path, data_root, clean_file):
         (("corrupt", "{clean}", "--pattern", "leg-arm", "-o", "{clean}"), "output path is the input"),
         (("predict", "{clean}", "--predictor", "lstm"), "unknown predictor"),
         (("predict", "{occluded}"), "no repair stage"),
-        (("convert", "{text}"), "values a line"),
+        (("convert", "{text}"), "not an .npz archive"),
+        (("convert", "{rows}"), "values a line"),
         (("plot", "{clean}", "-o", "{tmp}/x.jpg"), ".png"),
         (("train", "repairer", "--end-weight", "-1", "--out", "{tmp}/run"), "--end-weight: Input should be greater"),
         (("train", "refiner", "--iterations", "0", "--out", "{tmp}/run"), "--iterations: Input should be greater"),
@@ -81,7 +82,9 @@ def test_bad_input_exits_2_with_one_line_reason(tmp_path, clean_file, walking, a
     text.write_text("1,2,3\n")
     broken = corrupt(walking.positions, "leg-arm", np.random.default_rng(0), walking.skeleton)
     occluded = save(tmp_path / "occluded.npz", walking.with_positions(broken.positions, broken.mask))
-    names = {"missing": tmp_path / "nope.npz", "text": text, "clean": clean_file, "occluded": occluded, "tmp": tmp_path}
+    rows = tmp_path / "rows.txt"
+    rows.write_text("1,2,3\n")
+    names = {"missing": tmp_path / "nope.npz", "text": text, "rows": rows, "clean": clean_file, "occluded": occluded, "tmp": tmp_path}
     before = clean_file.read_bytes()
     out = run(*[a.format(**names) for a in args])
     assert out.returncode == 2, out.stdout + out.stderr

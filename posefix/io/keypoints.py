@@ -10,6 +10,7 @@ not finite, or whose confidence is 0, is missing.
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -66,6 +67,8 @@ def read_keypoints(path: str | Path) -> Keypoints:
         raise PosefixInputError(f"{path}: no such file")
     suffix = path.suffix.lower()
     fps, confidence = None, None
+    if suffix == ".npz" and not zipfile.is_zipfile(path):
+        raise PosefixInputError(f"{path}: not an .npz archive (keypoints are read from .npy, .npz or .json files)")
     try:
         if suffix == ".npy":
             array = np.load(path, allow_pickle=False)
