@@ -3,7 +3,6 @@
 import os
 import shutil
 from dataclasses import dataclass
-from unittest import mock
 import subprocess
 import sys
 
@@ -11,7 +10,7 @@ import numpy as np
 import pytest
 
 from posefix.batch import find_inputs, output_for
-from posefix.cli import main
+from conftest import run_posefix
 from posefix.corrupt import corrupt
 from posefix.io import load, save
 from posefix.sequence import Sequence
@@ -44,16 +43,9 @@ class Run:
 
 @pytest.fixture
 def run_cli(capsys):
-    """The posefix command in-process, as a user runs it (exit status and everything it printed)."""
     def run(*args) -> Run:
-        with mock.patch.object(sys, "argv", ["posefix", *map(str, args)]):
-            try:
-                main()
-                code = 0
-            except SystemExit as exc:
-                code = exc.code
-        out = capsys.readouterr()
-        return Run(code, out.out + out.err)
+        code, out, err = run_posefix(capsys, *args)
+        return Run(code, out + err)
 
     return run
 

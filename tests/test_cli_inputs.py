@@ -3,7 +3,6 @@
 import errno
 import json
 import shutil
-import sys
 import zipfile
 from pathlib import Path
 from unittest import mock
@@ -11,21 +10,14 @@ from unittest import mock
 import numpy as np
 import pytest
 
-from posefix.cli import main
+from conftest import run_posefix
 from posefix.io import load, save
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def cli(capsys, *args):
-    with mock.patch.object(sys, "argv", ["posefix", *map(str, args)]):
-        try:
-            main()
-            code = 0
-        except SystemExit as exc:
-            code = exc.code
-    out = capsys.readouterr()
-    return code, out.out, out.err
+    return run_posefix(capsys, *args)
 
 
 @pytest.fixture

@@ -1,11 +1,10 @@
 """Human3.6M protocols: the literature's windows exactly, checked against the published Zero-Velocity rows."""
 
-import subprocess
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import unpack_h36m
 
 from posefix.adapters import ZeroVelocity
 from posefix.bench.forecast import run_forecast_bench
@@ -13,16 +12,11 @@ from posefix.bench.protocols import h36m_windows, protocol_mpjpe
 from posefix.bench.published import HORIZONS, ZERO_VELOCITY
 from posefix.errors import PosefixInputError
 
-PACKED = Path(__file__).resolve().parents[2] / "shared" / "data" / "h36m"
 
 
 @pytest.fixture(scope="module")
 def h36m_root(tmp_path_factory):
-    if not (PACKED / "S5.tar.xz").is_file():
-        pytest.skip(f"no packed Human3.6M test subject at {PACKED}")
-    root = tmp_path_factory.mktemp("h36m")
-    subprocess.run(["bash", str(PACKED / "unpack.sh"), str(root), "S5"], check=True, capture_output=True)
-    return root
+    return unpack_h36m(tmp_path_factory.mktemp("h36m"), "S5")
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +58,9 @@ def test_setting_c_reads_25_frames_later_on_17_joints(h36m_root, setting_b):
     np.testing.assert_array_equal(setting_c.full, setting_b.full[:, 25:])
 
 
-def test_a_folder_without_the_test_subject_says_how_to_get_it(tmp_path):
+def test_a_folder_without_the_test_subject_says_how_to_get_it(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # no ./data/h36m to fall back on
+    monkeypatch.delenv("POSEFIX_H36M", raising=False)
     with pytest.raises(PosefixInputError, match="unpack.sh"):
         h36m_windows(tmp_path)
 

@@ -2,30 +2,22 @@
 layouts estimators use, and the bad-input rules."""
 
 import json
-import subprocess
-import sys
-from pathlib import Path
-from unittest import mock
 
 import numpy as np
 import pytest
 
-from posefix.cli import main
+from conftest import run_posefix, unpack_h36m
 from posefix.io import load
 from posefix.io.expmap import read_expmap
 from posefix.io.keypoints import MEDIAPIPE_TO_H36M17, UP_AXES, backward_knees, read_keypoints, to_canonical
 from posefix import skeletons
 
-PACKED = Path(__file__).resolve().parents[2] / "shared" / "data" / "h36m"
 
 
 @pytest.fixture(scope="module")
 def motion(tmp_path_factory):
     """Real Human3.6M motion on the 17 estimator joints, root-relative, y up, mm, 50 fps (S11 walking)."""
-    if not (PACKED / "S11.tar.xz").is_file():
-        pytest.skip(f"no packed Human3.6M at {PACKED}")
-    root = tmp_path_factory.mktemp("h36m")
-    subprocess.run(["bash", str(PACKED / "unpack.sh"), str(root), "S11"], check=True, capture_output=True)
+    root = unpack_h36m(tmp_path_factory.mktemp("h36m"), "S11")
     return read_expmap(root / "S11" / "walking_1.txt", fps=50.0, skeleton="h36m17").positions[:300].astype(np.float64)
 
 
@@ -39,14 +31,8 @@ def as_estimator(motion, *, metres=True, up="-y", jitter=0.0, seed=0):
 
 
 def cli(capsys, *args):
-    with mock.patch.object(sys, "argv", ["posefix", *map(str, args)]):
-        try:
-            main()
-            code = 0
-        except SystemExit as exc:
-            code = exc.code
-    captured = capsys.readouterr()
-    return code, captured.out + captured.err
+    code, out, err = run_posefix(capsys, *args)
+    return code, out + err
 
 
 @pytest.mark.parametrize("up", ["-y", "z", "y"])

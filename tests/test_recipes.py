@@ -2,10 +2,9 @@
 records where its weights came from."""
 
 import json
-import subprocess
-from pathlib import Path
 
 import pytest
+from conftest import unpack_h36m
 from typer.testing import CliRunner
 
 from posefix import TCD, Refiner, Repairer
@@ -34,7 +33,6 @@ QUICK = {
                         'uncertainty.patterns=["random-joints-0.4"]'],
     "h36m22-mlp": ["forecaster.iterations=3", "forecaster.width=32", "forecaster.depth=1"],
 }
-PACKED_H36M = Path(__file__).resolve().parents[2] / "shared" / "data" / "h36m"
 LOADERS = {"repairer": Repairer, "refiner": Refiner, "tcd": TCD, "forecaster": MLPForecaster}
 
 
@@ -52,11 +50,8 @@ def few_files(tmp_path_factory, data_root):
 @pytest.fixture(scope="module")
 def few_h36m(tmp_path_factory):
     """A Human3.6M folder with one file of every train subject and of the validation subject S11."""
-    if not (PACKED_H36M / "S1.tar.xz").is_file():
-        pytest.skip(f"no packed Human3.6M at {PACKED_H36M}")
-    unpacked = tmp_path_factory.mktemp("h36m-all")
     subjects = ["S1", "S6", "S7", "S8", "S9", "S11"]
-    subprocess.run(["bash", str(PACKED_H36M / "unpack.sh"), str(unpacked), *subjects], check=True, capture_output=True)
+    unpacked = unpack_h36m(tmp_path_factory.mktemp("h36m-all"), *subjects)
     root = tmp_path_factory.mktemp("h36m-few")
     for subject in subjects:
         (root / subject).mkdir()
