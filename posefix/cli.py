@@ -242,8 +242,6 @@ def repair(
 
 
 def _repair_stream(stage, stream_format: str, fps, samples, options, seed) -> None:
-    import json as json_lib
-
     from posefix.stream import Stream
 
     if stream_format not in ("json", "npy"):
@@ -258,13 +256,11 @@ def _repair_stream(stage, stream_format: str, fps, samples, options, seed) -> No
         else:
             record = {"frame": index, "positions": np.round(out.position.astype(np.float64), 2).tolist(),
                       "uncertainty": None if out.uncertainty is None else np.round(out.uncertainty.astype(np.float64), 2).tolist()}
-            sink.write((json_lib.dumps(record) + "\n").encode())
+            sink.write((json.dumps(record) + "\n").encode())
         sink.flush()
 
 
 def _stream_frames(source, stream_format: str):
-    import json as json_lib
-
     if stream_format == "npy":
         number = 0
         while source.peek(1)[:1]:
@@ -286,8 +282,8 @@ def _stream_frames(source, stream_format: str):
         if not line.strip():
             continue
         try:
-            record = json_lib.loads(line)
-        except json_lib.JSONDecodeError as exc:
+            record = json.loads(line)
+        except json.JSONDecodeError as exc:
             raise PosefixInputError(f"standard input line {number}: not JSON ({exc})") from None
         positions, confidence = (record.get("positions"), record.get("confidence")) if isinstance(record, dict) else (record, None)
         try:

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from posefix import skeletons
+from posefix.baselines import interpolate_missing
 from posefix.errors import PosefixInputError
 
 # MediaPipe BlazePose's 33 world landmarks, by index, and how each h36m17 joint is made from them. BlazePose has
@@ -258,9 +259,8 @@ def to_canonical(keypoints: Keypoints, *, layout: str | None = None, units: str 
 
 
 def _fill_nan(track: np.ndarray) -> np.ndarray:
-    """(T, 3) with NaN frames filled by linear interpolation (held at the ends)."""
-    frames = np.arange(len(track))
+    """(T, 3) with NaN frames filled by linear interpolation (held at the ends); zeros if never seen."""
     seen = np.isfinite(track).all(axis=-1)
     if not seen.any():
         return np.zeros_like(track)
-    return np.stack([np.interp(frames, frames[seen], track[seen, k]) for k in range(3)], axis=-1)
+    return interpolate_missing(track[:, None], seen[:, None])[:, 0]

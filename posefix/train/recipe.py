@@ -45,7 +45,6 @@ MODEL_FIELDS = ("init", "model", "repairer", "short", "long")
 class Task:
     config: type[BaseModel]
     run: Callable[..., Path]  # (config, resume=..., progress=...) -> the model folder written
-    kind: str  # what the model folder holds (posefix.models.base.REGISTRY)
     out_is_model: bool = False  # the config's ``out`` is the model folder itself, not a run folder with final/ in it
 
 
@@ -60,16 +59,15 @@ def _tasks() -> dict[str, Task]:
     from posefix.train.tcd import TrainTCDConfig, train_tcd
 
     return {
-        "train-repairer": Task(TrainConfig, lambda c, resume, progress: train_repairer(c, resume=resume, progress=progress), "repairer"),
-        "choose-sampler": Task(ChooseSamplerConfig, lambda c, resume, progress: choose_sampler(c, progress=progress), "repairer", True),
+        "train-repairer": Task(TrainConfig, lambda c, resume, progress: train_repairer(c, resume=resume, progress=progress)),
+        "choose-sampler": Task(ChooseSamplerConfig, lambda c, resume, progress: choose_sampler(c, progress=progress), True),
         "fit-end-correction": Task(FitEndCorrectionConfig,
-                                   lambda c, resume, progress: fit_repairer_end_correction(c, progress=progress), "repairer",
-                                   True),
+                                   lambda c, resume, progress: fit_repairer_end_correction(c, progress=progress), True),
         "calibrate-uncertainty": Task(CalibrateUncertaintyConfig,
-                                      lambda c, resume, progress: calibrate_uncertainty(c, progress=progress), "repairer", True),
-        "train-refiner": Task(TrainRefinerConfig, lambda c, resume, progress: train_refiner(c, resume=resume, progress=progress), "refiner"),
-        "train-tcd": Task(TrainTCDConfig, lambda c, resume, progress: train_tcd(c, resume=resume, progress=progress), "tcd"),
-        "train-forecaster": Task(TrainForecasterConfig, lambda c, resume, progress: train_forecaster(c, progress=progress), "forecaster"),
+                                      lambda c, resume, progress: calibrate_uncertainty(c, progress=progress), True),
+        "train-refiner": Task(TrainRefinerConfig, lambda c, resume, progress: train_refiner(c, resume=resume, progress=progress)),
+        "train-tcd": Task(TrainTCDConfig, lambda c, resume, progress: train_tcd(c, resume=resume, progress=progress)),
+        "train-forecaster": Task(TrainForecasterConfig, lambda c, resume, progress: train_forecaster(c, progress=progress)),
     }
 
 
