@@ -26,6 +26,7 @@ class PipelineResult:
     uncertainty: np.ndarray | None = None  # per repaired joint, mm, when the repair stage gives one
     timings: dict[str, float] = field(default_factory=dict)  # seconds per stage
     refined_samples: np.ndarray | None = None  # (S, ...) the samples of a stochastic refine stage
+    repaired_samples: np.ndarray | None = None  # (S, ...) the samples of a stochastic repair stage
 
     @property
     def final(self) -> np.ndarray | None:
@@ -69,11 +70,12 @@ class Pipeline:
         self.fps = next(iter(rates.values()), None)
 
     def __call__(self, positions, mask=None, *, horizon: int = 25, fps: float | None = None, confidence=None,
-                 seed: int | None = None) -> PipelineResult:
+                 seed: int | None = None, repair_options: dict | None = None) -> PipelineResult:
         """Run the stages on (T, J, 3) or (B, T, J, 3) mm positions, or a ``Sequence``.
 
         ``fps`` is the input's rate (default: the stages' own, or the sequence's); every stage is told it.
-        ``seed`` fixes the draws of stochastic stages. The caller's arrays are never changed.
+        ``seed`` fixes the draws of stochastic stages. ``repair_options`` go to the repair stage (those in its
+        ``options``, e.g. ``{"samples": 5, "denoise": True}`` for a Repairer). The caller's arrays are never changed.
         """
         if isinstance(positions, Sequence):
             mask = positions.mask if mask is None else mask
@@ -95,13 +97,15 @@ class Pipeline:
             values, observed = values[None], observed[None]
             conf = None if conf is None else conf[None]
         timings: dict[str, float] = {}
-        uncertainty = None
+        uncertainty = repaired_samples = None
         forecast = refined = refined_samples = None
+        if repair_options and self.pre is None:
+            raise PosefixInputError("repair_options were given but the pipeline has no repair stage")
         if self.pre is not None:
             start = time.perf_counter()
-            result = self.pre.repair(values, observed, confidence=conf, fps=rate, seed=seed)
+            result = self.pre.repair(values, observed, confidence=conf, fps=rate, seed=seed, **(repair_options or {}))
             timings["pre"] = time.perf_counter() - start
-            repaired, uncertainty = result.positions, result.uncertainty
+            repaired, uncertainty, repaired_samples = result.positions, result.uncertainty, result.samples
         elif not observed.all() and isinstance(self.predictor, MaskAwarePredictor) and self.predictor.reads_missing:
             # A predictor that repairs its own observation (TCD) gets the incomplete one with its mask.
             start = time.perf_counter()
@@ -134,10 +138,11 @@ class Pipeline:
                 check_output(refined, type(self.post).__name__, forecast.shape)
                 timings["post"] = time.perf_counter() - start
         unbatch = (lambda a: None if a is None else a[0]) if single else (lambda a: a)
+        unbatch_samples = (lambda a: None if a is None else a[:, 0]) if single else (lambda a: a)
         return PipelineResult(
             repaired=unbatch(repaired), mask=unbatch(observed), forecast=unbatch(forecast), refined=unbatch(refined),
             uncertainty=unbatch(uncertainty), timings=timings,
-            refined_samples=None if refined_samples is None else (refined_samples[:, 0] if single else refined_samples),
+            refined_samples=unbatch_samples(refined_samples), repaired_samples=unbatch_samples(repaired_samples),
         )
 
     def _check_rate(self, fps) -> float | None:

@@ -105,3 +105,31 @@ def test_sequence_input_carries_its_mask_and_rate(walking):
     out = Pipeline(pre=LinearInterpolation(), predictor=ZeroVelocity("cmu25"))(seq, horizon=2)
     np.testing.assert_allclose(out.repaired[-1, :4], walking.positions[-2, :4])
     assert torch.is_tensor(ZeroVelocity().predict(torch.zeros(1, 3, 25, 3), 2))
+
+
+class JitterRepair(RepairStage):
+    """Stand-in stochastic stage: ``samples`` draws of the interpolation moved by seeded noise."""
+
+    stochastic = True
+    options = ("samples",)
+
+    def repair(self, positions, mask=None, *, confidence=None, fps=None, seed=None, samples=3):
+        base = LinearInterpolation().repair(positions, mask).positions
+        draws = base[None] + np.random.default_rng(seed).normal(size=(samples,) + base.shape).astype(np.float32)
+        return RepairResult(draws.mean(axis=0), samples=draws)
+
+    def repair_batch(self, positions, mask, confidence=None):
+        raise NotImplementedError
+
+
+def test_repair_options_reach_the_stage_and_its_samples_come_back(observed):
+    observed[10:20, 4] = np.nan
+    out = Pipeline(pre=JitterRepair())(observed, seed=3, repair_options={"samples": 7})
+    direct = JitterRepair().repair(observed, seed=3, samples=7)
+    assert out.repaired_samples.shape == (7, 50, 25, 3)
+    np.testing.assert_array_equal(out.repaired_samples, direct.samples)
+    np.testing.assert_array_equal(out.repaired, direct.positions)
+    with pytest.raises(PosefixInputError, match="no option 'steps'"):
+        Pipeline(pre=LinearInterpolation())(observed, repair_options={"steps": 2})
+    with pytest.raises(PosefixInputError, match="no repair stage"):
+        Pipeline(predictor=ZeroVelocity("cmu25"))(np.nan_to_num(observed), repair_options={"samples": 2})

@@ -11,6 +11,7 @@ from posefix.bench.protocols import WindowSet
 from posefix.bench.records import Record
 from posefix.corrupt import NOISY_PATTERNS, PATTERNS, corrupt
 from posefix.metrics import joint_errors
+from posefix.pipeline import Pipeline
 from posefix.stages import RepairStage
 
 
@@ -60,6 +61,7 @@ def run_repair_bench(
         if noisy:
             records.append(Record(f"input (no repair){suffix}", pattern, "observed error", _mean_error(np.nan_to_num(observed), clean, mask), seconds=0.0, **common))
         for name, method in methods.items():
+            pipeline = Pipeline(pre=method)  # the code users run: the numbers are the Pipeline's
             runs = [(f"{name}{suffix}", False)]
             if noisy and method.denoises:
                 runs.append((f"{name} (denoise){suffix}", True))
@@ -67,24 +69,25 @@ def run_repair_bench(
                 options = {key: value for key, value in (("samples", samples), ("steps", steps), ("denoise", denoise))
                            if key in method.options}
                 start = time.perf_counter()
-                result = method.repair(observed, mask, fps=windows.fps, seed=seed, **options)
+                result = pipeline(observed, mask, fps=windows.fps, seed=seed, repair_options=options)
                 seconds = time.perf_counter() - start
-                records.append(Record(label, pattern, "r-ADE", _mean_error(result.positions, clean, missing), seconds=seconds, **common))
-                records.append(Record(label, pattern, "r-ADE last frame", _mean_error(result.positions, clean, last_missing),
+                records.append(Record(label, pattern, "r-ADE", _mean_error(result.repaired, clean, missing), seconds=seconds, **common))
+                records.append(Record(label, pattern, "r-ADE last frame", _mean_error(result.repaired, clean, last_missing),
                                       seconds=seconds, **common))
                 if noisy:
-                    records.append(Record(label, pattern, "observed error", _mean_error(result.positions, clean, mask), seconds=seconds, **common))
+                    records.append(Record(label, pattern, "observed error", _mean_error(result.repaired, clean, mask), seconds=seconds, **common))
                 if method.reports_uncertainty and result.uncertainty is not None and not denoise and missing.any():
-                    errors = joint_errors(result.positions, clean)[missing]
+                    errors = joint_errors(result.repaired, clean)[missing]
                     radius = result.uncertainty[missing]
                     records.append(Record(label, pattern, "within uncertainty", float((errors <= radius).mean()),
                                           seconds=seconds, **common))
                     records.append(Record(label, pattern, "uncertainty rank correlation",
                                           float(spearmanr(radius, errors)[0]), seconds=seconds, **common))
-                if result.samples is not None and len(result.samples) > 1:
-                    best = _oracle(result.samples, clean, missing)
-                    records.append(Record(f"{label} oracle best-of-{len(result.samples)}", pattern, "r-ADE",
-                                          _mean_error(best, clean, missing), seconds=seconds, kind=f"oracle best-of-{len(result.samples)}", **common))
+                drawn = result.repaired_samples
+                if drawn is not None and len(drawn) > 1:
+                    best = _oracle(drawn, clean, missing)
+                    records.append(Record(f"{label} oracle best-of-{len(drawn)}", pattern, "r-ADE",
+                                          _mean_error(best, clean, missing), seconds=seconds, kind=f"oracle best-of-{len(drawn)}", **common))
             if on_progress:
                 on_progress()
     return records
