@@ -9,6 +9,7 @@
 
 from posefix import adapters
 from posefix.baselines import LinearInterpolation, PCACompletion
+from posefix.smoothing import OneEuro, SavitzkyGolay
 from posefix.dropin import dropin
 from posefix.errors import PosefixError, PosefixInputError, PosefixWeightsError
 from posefix.io import load, read_expmap, save
@@ -21,8 +22,8 @@ from posefix.stream import Stream, StreamFrame
 __version__ = "0.1.0"
 
 __all__ = [
-    "LinearInterpolation", "PCACompletion", "Pipeline", "PipelineResult", "PosefixError", "PosefixInputError",
-    "PosefixWeightsError", "Predictor", "RefineStage", "Refiner", "Repairer", "RepairResult", "RepairStage", "Sequence", "Stream",
+    "LinearInterpolation", "OneEuro", "PCACompletion", "Pipeline", "PipelineResult", "PosefixError", "PosefixInputError",
+    "PosefixWeightsError", "Predictor", "RefineStage", "Refiner", "Repairer", "RepairResult", "RepairStage", "SavitzkyGolay", "Sequence", "Stream",
     "StreamFrame", "TCD",
     "adapters", "dropin", "load", "read_expmap", "save",
 ]

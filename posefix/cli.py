@@ -163,6 +163,8 @@ class RepairMethod(str, Enum):
     repairer = "repairer"
     linear = "linear"
     pca = "pca"
+    savitzky_golay = "savitzky-golay"
+    one_euro = "one-euro"
 
 
 def _repair_stage(method: RepairMethod, model: str):
@@ -173,6 +175,10 @@ def _repair_stage(method: RepairMethod, model: str):
         return LinearInterpolation()
     if method == RepairMethod.pca:
         return PCACompletion()
+    if method in (RepairMethod.savitzky_golay, RepairMethod.one_euro):
+        from posefix.smoothing import OneEuro, SavitzkyGolay
+
+        return SavitzkyGolay() if method == RepairMethod.savitzky_golay else OneEuro()
     return Repairer.from_pretrained(model)
 
 
@@ -190,7 +196,8 @@ def repair(
                                           "with several inputs or a folder, the output folder."),
     batch_files: int = typer.Option(16, min=1, help="With several inputs: files of one length and rate repaired in one call."),
     model: str = typer.Option("cmu25", "--model", help="Shipped model name (see `posefix models`) or a model folder."),
-    method: RepairMethod = typer.Option(RepairMethod.repairer, help="repairer (diffusion), or a baseline: linear, pca."),
+    method: RepairMethod = typer.Option(RepairMethod.repairer, help="repairer (diffusion), or a baseline: linear, pca, or a smoother for --denoise: "
+                                        "savitzky-golay (window 7, order 2), one-euro (causal)."),
     steps: Optional[int] = typer.Option(None, help="Sampler steps: 50 = DDPM, fewer = DDIM (default: the model's)."),
     samples: Optional[int] = typer.Option(None, help="Samples averaged; their spread is the uncertainty."),
     denoise: bool = typer.Option(False, "--denoise", help="Let observed joints move too (noisy input from a pose estimator)."),
@@ -440,7 +447,7 @@ def bench(
     from posefix.bench import report
     from posefix.bench.protocols import protocol_windows
     from posefix.bench.records import write_json
-    from posefix.corrupt import PATTERNS, check_patterns
+    from posefix.corrupt import NOISY_PATTERNS, PATTERNS, check_patterns
 
     patterns = check_patterns(corruption) if corruption else list(PATTERNS)
     if task == Task.long:
@@ -483,7 +490,12 @@ def bench(
             from posefix.bench.protocols import p1_windows
             from posefix.validate import check_fps
 
+            from posefix.smoothing import OneEuro, SavitzkyGolay
+
             methods = {"linear-interp": LinearInterpolation(), "pca": PCACompletion()}
+            smoothers = {"savitzky-golay (7, 2)": SavitzkyGolay(), "one-euro": OneEuro()}
+            if any(p in NOISY_PATTERNS for p in patterns):
+                methods.update(smoothers)
             if repairer is not None:
                 methods["repairer"] = repairer
             for other in compare or ():
@@ -501,13 +513,17 @@ def bench(
                 at_rate = windows if fps == windows.fps else p1_windows(data, task="repair", quick=quick, fps=fps)
                 records += run_repair_bench(at_rate, methods, patterns=patterns, samples=samples, steps=steps, seed=seed,
                                             on_progress=lambda: progress.advance(bar),
-                                            suffix="" if fps == windows.fps else f" @ {fps:g} fps")
-            from posefix.bench.published import published_repair_rows
+                                            suffix="" if fps == windows.fps else f" @ {fps:g} fps", denoise_only=smoothers)
+            from posefix.bench.published import published_denoise_rows, published_repair_rows
             from posefix.bench.records import Record
 
             for label, kind, values in published_repair_rows(protocol):
                 records += [Record(label, pattern, "r-ADE", value, n_windows=0, seconds=0.0, task="repair",
                                    protocol=protocol, kind=kind) for pattern, value in values.items() if pattern in patterns]
+            if "estimator" in patterns:
+                for label, values in published_denoise_rows(protocol):
+                    records += [Record(label, "estimator", metric, value, n_windows=0, seconds=0.0, task="repair",
+                                       protocol=protocol, kind="published") for metric, value in values.items()]
             tables = report.repair_tables(records)
         elif task in (Task.forecast, Task.pipeline):
             from posefix.adapters import ConstantVelocity, ZeroVelocity, load_predictor

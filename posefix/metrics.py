@@ -28,6 +28,18 @@ def joint_errors(pred, target) -> np.ndarray:
     return np.linalg.norm(pred - target, axis=-1)
 
 
+def acceleration_error(pred, target, where=None) -> float:
+    """Mean L2 difference of the second differences (mm per frame squared) over frames 1..T-2 and joints,
+    as SmoothNet reports it; ``where`` (..., T, J) limits it to joints seen in all three frames."""
+    pred, target = _same_shape(pred, target)
+    difference = np.linalg.norm(np.diff(pred, 2, axis=-3) - np.diff(target, 2, axis=-3), axis=-1)
+    if where is None:
+        return float(difference.mean())
+    where = np.asarray(where, dtype=bool)
+    valid = where[..., 2:, :] & where[..., 1:-1, :] & where[..., :-2, :]
+    return float(np.nan_to_num(difference)[valid].mean()) if valid.any() else float("nan")
+
+
 def r_ade(pred, target, missing) -> float:
     """Mean L2 error over the joints that were missing in the input."""
     errors = joint_errors(pred, target)

@@ -33,8 +33,8 @@ class RepairStage(ABC):
     Every stage has the same entry, ``repair(positions, mask=None, *, confidence=None, fps=None, seed=None,
     **options)``, and declares what it can do in class attributes that the Pipeline and the benchmark read:
     ``denoises`` (``denoise=True`` lets observed joints move), ``reports_uncertainty`` (the result's
-    ``uncertainty``), ``stochastic`` (it draws samples; ``seed`` fixes them) and ``options`` (the keyword
-    options it takes beyond the common ones).
+    ``uncertainty``), ``stochastic`` (it draws samples; ``seed`` fixes them), ``reads_rate`` (``repair_batch``
+    is told the input's rate as ``fps=``) and ``options`` (the keyword options it takes beyond the common ones).
     """
 
     name: str = "repair"
@@ -43,6 +43,7 @@ class RepairStage(ABC):
     denoises: bool = False
     reports_uncertainty: bool = False
     stochastic: bool = False
+    reads_rate: bool = False  # repair_batch takes the input's rate as fps=
     options: tuple[str, ...] = ()
 
     @abstractmethod
@@ -80,6 +81,8 @@ class RepairStage(ABC):
             conf = None if conf is None else conf[None]
         if not observed.any(axis=(1, 2)).all():
             raise PosefixInputError("a sequence has every joint missing in every frame; there is nothing to repair from")
+        if self.reads_rate:
+            options = {**options, "fps": None if fps is None else check_fps(fps)}
         result = self.repair_batch(values, observed, conf, **options)  # a stage that declares options takes them here
         check_output(result.positions, type(self).__name__, values.shape)
         if single:

@@ -8,12 +8,15 @@ from posefix import LinearInterpolation, PCACompletion, Pipeline, Repairer
 from posefix.adapters import CallablePredictor, ConstantVelocity, HRIAdapter, PGBIGAdapter, ZeroVelocity, load_predictor
 from posefix.baselines import ZeroFill
 from posefix.errors import PosefixInputError
+from posefix.smoothing import OneEuro, SavitzkyGolay
 from posefix.testing import AttModelStandIn, MultiStageModelStandIn, check_predictor, check_repair_stage, pgbig_options
 
 STAGES = {
     "linear": LinearInterpolation,
     "pca": PCACompletion,
     "repairer": lambda: Repairer.from_pretrained("cmu25"),
+    "savitzky-golay": SavitzkyGolay,
+    "one-euro": OneEuro,
 }
 
 PREDICTORS = {

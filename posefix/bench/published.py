@@ -77,3 +77,20 @@ def published_repair_rows(protocol: str) -> list[tuple[str, str, dict[str, float
         return []
     return [(f"published: {name} (DePOSit, ICRA 2023)", "published oracle best-of-5" if "oracle" in name else "published",
              dict(zip(REPAIR_PATTERNS, values))) for name, values in H36M17_REPAIR.items()]
+
+
+# SmoothNet (Zeng et al., ECCV 2022), Human3.6M, on the estimates of the FCN 3D pose estimator: MPJPE (mm) and
+# acceleration error (mm per frame squared) before and after smoothing. Real estimator noise, not the benchmark's
+# ``estimator`` corruption: a reference for scale, not a like-for-like row.
+SMOOTHNET_H36M_FCN = {
+    "FCN estimates (input)": {"MPJPE": 54.55, "acceleration error": 19.17},
+    "SmoothNet on FCN": {"MPJPE": 52.72, "acceleration error": 1.03},
+}
+
+
+def published_denoise_rows(protocol: str) -> list[tuple[str, dict[str, float]]]:
+    """(label, {metric: value}) published denoising rows for ``protocol``'s estimator pattern; none elsewhere."""
+    if protocol != "h36m17@25fps":
+        return []
+    return [(f"published: {name} (SmoothNet, other noise)", values)
+            for name, values in SMOOTHNET_H36M_FCN.items()]

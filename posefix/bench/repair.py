@@ -10,7 +10,7 @@ from scipy.stats import spearmanr
 from posefix.bench.protocols import WindowSet
 from posefix.bench.records import Record
 from posefix.corrupt import NOISY_PATTERNS, PATTERNS, corrupt
-from posefix.metrics import joint_errors
+from posefix.metrics import acceleration_error, joint_errors
 from posefix.pipeline import Pipeline
 from posefix.stages import RepairStage
 
@@ -44,10 +44,12 @@ def run_repair_bench(
     steps: int | None = None,
     on_progress=None,
     suffix: str = "",
+    denoise_only=(),
 ) -> list[Record]:
     """Records of r-ADE (missing joints; over all frames and in the last frame only), for noisy patterns the error
     on observed joints before/after, and for stages that report an uncertainty the fraction of missing joints whose
-    error is within it and the rank correlation of the two. ``suffix`` is appended to every method's name (a rate, say)."""
+    error is within it and the rank correlation of the two. ``suffix`` is appended to every method's name (a rate, say).
+    Methods named in ``denoise_only`` (smoothers, interpolation otherwise) run on the noisy patterns with denoise only."""
     clean = windows.windows
     records: list[Record] = []
     common = dict(n_windows=len(clean), task="repair", protocol=windows.protocol)
@@ -60,9 +62,13 @@ def run_repair_bench(
         noisy = pattern in NOISY_PATTERNS
         if noisy:
             records.append(Record(f"input (no repair){suffix}", pattern, "observed error", _mean_error(np.nan_to_num(observed), clean, mask), seconds=0.0, **common))
+            records.append(Record(f"input (no repair){suffix}", pattern, "MPJPE", _mean_error(np.nan_to_num(observed), clean, mask),
+                                  seconds=0.0, **common))
+            records.append(Record(f"input (no repair){suffix}", pattern, "acceleration error",
+                                  acceleration_error(np.nan_to_num(observed), clean, mask), seconds=0.0, **common))
         for name, method in methods.items():
             pipeline = Pipeline(pre=method)  # the code users run: the numbers are the Pipeline's
-            runs = [(f"{name}{suffix}", False)]
+            runs = [] if name in denoise_only else [(f"{name}{suffix}", False)]
             if noisy and method.denoises:
                 runs.append((f"{name} (denoise){suffix}", True))
             for label, denoise in runs:
@@ -76,6 +82,10 @@ def run_repair_bench(
                                       seconds=seconds, **common))
                 if noisy:
                     records.append(Record(label, pattern, "observed error", _mean_error(result.repaired, clean, mask), seconds=seconds, **common))
+                    records.append(Record(label, pattern, "MPJPE", _mean_error(result.repaired, clean, np.ones_like(mask)),
+                                          seconds=seconds, **common))
+                    records.append(Record(label, pattern, "acceleration error", acceleration_error(result.repaired, clean),
+                                          seconds=seconds, **common))
                 if method.reports_uncertainty and result.uncertainty is not None and not denoise and missing.any():
                     errors = joint_errors(result.repaired, clean)[missing]
                     radius = result.uncertainty[missing]

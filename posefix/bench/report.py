@@ -18,6 +18,12 @@ def repair_tables(records: list[Record]) -> list[Table]:
     if observed:
         tables.append(pivot_table(observed, "error (mm) on observed, noisy joints: input vs after repair",
                                   rows="method", columns="corruption"))
+    for metric, title in (("MPJPE", "MPJPE (mm) over every joint against the truth, noisy patterns (the input row: its "
+                                    "observed joints)"),
+                          ("acceleration error", "acceleration error (mm/frame^2) against the truth, noisy patterns")):
+        chosen = [r for r in records if r.metric == metric]
+        if chosen:
+            tables.append(pivot_table(chosen, title, rows="method", columns="corruption"))
     within = [r for r in records if r.metric in ("within uncertainty", "uncertainty rank correlation")]
     if within:
         rows = [Record(f"{r.method}: {'fraction within' if r.metric == 'within uncertainty' else 'rank correlation'}",
