@@ -430,6 +430,9 @@ def bench(
     seed: int = typer.Option(0, min=0, max=SEED_MAX, help="Seed of the corruptions."),
     length: list[int] = typer.Option([1000, 10000, 100000], min=2, help="With --task long: frames of the repaired sequence; "
                                      "repeat the option (1000000 took 24 minutes on 2 busy cores)."),
+    cameras: bool = typer.Option(False, "--cameras", help="With --task repair: also score every window seen from a random "
+                                 "camera (one seeded random rotation a window), as 3D pose estimators report poses; rows "
+                                 "named '(camera frame)'."),
     rate: list[float] = typer.Option([25.0, 60.0, 120.0], help="With --task repair: also score the P1 windows read at "
                                      "this frame rate (the same 2 s windows, more frames); repeat the option."),
     corruption: Optional[list[str]] = typer.Option(None, help="With repair/forecast/pipeline: only this corruption "
@@ -507,8 +510,14 @@ def bench(
                     methods[f"repairer without {step}"] = repairer.without(step)
             # Other rates re-read the P1 recordings; the Human3.6M protocols are scored at their own rate only.
             rates = list(dict.fromkeys(check_fps(r, "--rate") for r in rate)) if protocol == "cmu25@25fps" else [windows.fps]
-            bar = progress.add_task("repair", total=len(patterns) * len(methods) * len(rates))
+            bar = progress.add_task("repair", total=len(patterns) * len(methods) * (len(rates) + cameras))
             records = []
+            if cameras:
+                from posefix.bench.protocols import seen_from_cameras
+
+                records += run_repair_bench(seen_from_cameras(windows, seed), methods, patterns=patterns, samples=samples,
+                                            steps=steps, seed=seed, on_progress=lambda: progress.advance(bar),
+                                            suffix=" (camera frame)", denoise_only=smoothers)
             for fps in rates:
                 at_rate = windows if fps == windows.fps else p1_windows(data, task="repair", quick=quick, fps=fps)
                 records += run_repair_bench(at_rate, methods, patterns=patterns, samples=samples, steps=steps, seed=seed,

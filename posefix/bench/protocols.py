@@ -37,6 +37,16 @@ class WindowSet:
         return self.windows[:, self.observed:]
 
 
+def seen_from_cameras(windows: WindowSet, seed: int = 0) -> WindowSet:
+    """The same windows each seen from a random camera (a uniformly random rotation a window, seeded), as a 3D pose
+    estimator reports poses; scores compare with the truth turned the same way."""
+    from scipy.spatial.transform import Rotation
+
+    turns = Rotation.random(len(windows.windows), random_state=seed).as_matrix().astype(np.float32)
+    turned = np.einsum("nij,ntkj->ntki", turns, windows.windows)
+    return replace(windows, windows=turned, full=None if windows.full is None else np.einsum("nij,ntkj->ntki", turns, windows.full))
+
+
 def p1_windows(data=None, *, task: str, quick: bool = False, fps: float = 25.0) -> WindowSet:
     """Protocol P1: cmu25 at 25 fps, test split, stride 10; 50-frame windows for repair, 50 + 25 for forecasting.
 

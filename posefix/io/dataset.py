@@ -131,6 +131,8 @@ class DataSet:
     licence: str
     find: Callable[..., Path]  # (data, split) -> root folder
     files: Callable[[Path, str], list[Path]]
+    # The reader zeroes each frame's root rotation: every pose is in the pelvis's own frame (posefix.body_frame).
+    pelvis_frame: bool = False
 
 
 DATASETS = {
@@ -139,7 +141,8 @@ DATASETS = {
                    "resold as data", lambda data=None, split="train": find_data_root(data), _cmu_files),
     "h36m": DataSet("h36m", "Human3.6M", "h36m", "h36m32", tuple(H36M_SPLITS), "validation",
                     "Human3.6M: licensed for non-commercial research only; the data are not redistributed",
-                    lambda data=None, split="train": find_h36m_root(data, subjects=H36M_SPLITS[split]), _h36m_files),
+                    lambda data=None, split="train": find_h36m_root(data, subjects=H36M_SPLITS[split]), _h36m_files,
+                    pelvis_frame=True),
 }
 
 

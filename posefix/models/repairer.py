@@ -27,6 +27,8 @@ from posefix.models.calibration import UncertaintyCalibration, noise_level
 from posefix.models.conditional import ConditionalDenoiser, DiffusionModelConfig
 from posefix.models.end_correction import EndCorrection, EndCorrectionConfig
 from posefix.rigid import RigidLengths, enforce_rigid_lengths, guess_on_rigid_lengths, measured_lengths
+from posefix.body_frame import frame_joints, from_pelvis_frame, pelvis_rotations, to_pelvis_frame
+from posefix.io.dataset import dataset_of
 from posefix.skeletons import LIMBS
 from posefix.stages import RepairResult, RepairStage
 from posefix.validate import check_confidence, check_count, check_fps, check_mask, check_output, check_positions, check_seed
@@ -64,6 +66,11 @@ INFERENCE_STEPS = {
     "end-correction": "the fitted linear correction of the missing joints in the last frames",
     "calibrated-uncertainty": "the reported uncertainty is the calibrated radius, not the samples' spread",
 }
+
+
+# Not a listed step (models trained before it list theirs): where the model was trained in the pelvis frame, input
+# is turned into it frame by frame and the repair turned back (posefix.body_frame).
+BODY_FRAME_STEP = "body-frame"
 
 
 class RepairerConfig(DiffusionModelConfig):
@@ -142,7 +149,7 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
     denoises = True
     reports_uncertainty = True
     stochastic = True
-    options = ("steps", "samples", "denoise", "keep_lengths", "skeleton")
+    options = ("steps", "samples", "denoise", "keep_lengths", "skeleton", "body_frame")
 
     def __init__(self, config: RepairerConfig, network: torch.nn.Module | None = None):
         self.config = config
@@ -154,6 +161,7 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         self._residual_scale = np.asarray(config.normalisation.residual_scale_by_span, dtype=np.float32)
         self.end_correction = (EndCorrection(config.end_correction, config.network.joints)
                                if config.end_correction is not None else None)
+        self.body_frame = True  # turn input into the pelvis frame where the model was trained in it (BODY_FRAME_STEP)
 
     def weight_parts(self) -> dict[str, torch.nn.Module]:
         """The modules a model folder stores, by the prefix of their tensors' names (posefix.hub)."""
@@ -176,15 +184,22 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
                 "rigid-guess": not c.rigid_guess or c.rigid is None, "rigid-projection": c.rigid is None,
                 "stretch-noise-detection": c.rigid is None, "end-correction": self.end_correction is None,
                 "calibrated-uncertainty": c.uncertainty is None}
-        return [step for step in c.inference if not idle.get(step, False)]
+        frame = [BODY_FRAME_STEP] if self.in_pelvis_frame and self.body_frame else []
+        return frame + [step for step in c.inference if not idle.get(step, False)]
+
+    @property
+    def in_pelvis_frame(self) -> bool:
+        """Trained in the pelvis frame (Human3.6M's reader zeroes the root rotation) on a skeleton that shows it."""
+        return dataset_of(self.skeleton).pelvis_frame and frame_joints(self.skeleton) is not None
 
     def without(self, step: str) -> Repairer:
         """A copy that skips one inference step (same network and end correction): what the step buys."""
-        if step not in INFERENCE_STEPS:
-            raise PosefixInputError(f"unknown inference step {step!r}; choose from {', '.join(INFERENCE_STEPS)}")
+        if step not in INFERENCE_STEPS and step != BODY_FRAME_STEP:
+            raise PosefixInputError(f"unknown inference step {step!r}; choose from {BODY_FRAME_STEP}, {', '.join(INFERENCE_STEPS)}")
         copy = Repairer(self.config.model_copy(update={"inference": [s for s in self.config.inference if s != step]}),
                         self.network)
         copy.end_correction = self.end_correction
+        copy.body_frame = self.body_frame and step != BODY_FRAME_STEP
         return copy
 
 
@@ -322,14 +337,16 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         denoise: bool = False,
         keep_lengths: bool = True,
         skeleton: str | None = None,
+        body_frame: bool | None = None,
         **unknown,
     ) -> RepairResult:
         result, _ = self._repair(positions, mask, confidence=confidence, fps=fps, seed=seed, steps=steps, samples=samples,
-                                 denoise=denoise, keep_lengths=keep_lengths, skeleton=skeleton, **unknown)
+                                 denoise=denoise, keep_lengths=keep_lengths, skeleton=skeleton, body_frame=body_frame,
+                                 **unknown)
         return result
 
     def _repair(self, positions, mask=None, *, confidence=None, fps=None, seed=None, steps=None, samples=None,
-                denoise=False, keep_lengths=True, skeleton=None, **unknown):
+                denoise=False, keep_lengths=True, skeleton=None, body_frame=None, **unknown):
         """Repair (T, J, 3) or (B, T, J, 3) positions in mm (numpy or torch).
 
         Values under a False ``mask`` are ignored and may be NaN; with no mask,
@@ -349,6 +366,9 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         joints that stretch) holds the gaps at its ends instead of continuing their motion.
         A model with an ``end_correction`` then moves the missing joints of the last frames of each
         sequence with exact observations at the model's rate (posefix.models.end_correction).
+        A model trained in the pelvis frame (Human3.6M's) repairs each frame turned into it and returns it turned
+        back (posefix.body_frame), so poses from any camera are repaired alike; ``body_frame=False`` skips that
+        (default: the model's ``body_frame``).
         """
         self.check_options(unknown)
         if skeleton is not None and skeleton != self.skeleton:
@@ -376,6 +396,11 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         trust = conf if conf is not None else np.full(observed.shape, NOISY_CONFIDENCE if denoise else 1.0, np.float32)
         exact = observed & (trust >= 1)
         noisy = ((trust < 1) & observed).any(axis=(1, 2))
+        original = values
+        use_frame = self.body_frame if body_frame is None else bool(body_frame)
+        rotations = self._pelvis_rotations(values, observed, noisy) if use_frame else None
+        if rotations is not None:
+            values = to_pelvis_frame(values, rotations)
         if self.config.rigid is not None:
             lengths, stretch, spheres = measured_lengths(self.config.rigid, values, exact, RIGID_TOLERANCE_MM)
             # Joints said to be exact whose bones still stretch are noisy: neither measured nor anchors.
@@ -417,6 +442,13 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
             shift = self.end_correction(repaired[exact_input], observed[exact_input])
             repaired[exact_input, -frames:] += shift
             draws[:, exact_input, -frames:] += shift[None]
+        if rotations is not None:
+            repaired = from_pelvis_frame(repaired, rotations)
+            for sample in draws:
+                sample[:] = from_pelvis_frame(sample, rotations)
+            kept = keep[..., 0] >= 1  # observations kept exactly, not turned there and back
+            repaired = np.where(kept[..., None], np.nan_to_num(original), repaired)
+            draws[:] = np.where(kept[None, ..., None], np.nan_to_num(original)[None], draws)
         check_output(repaired, "the Repairer")
         # What the uncertainty is made of: the samples' spread, each gap's span and the sequence's noise level
         # (posefix.models.calibration).
@@ -436,6 +468,15 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
 
     def repair_batch(self, positions, mask, confidence=None) -> RepairResult:
         return self.repair(positions, mask, confidence=confidence)
+
+    def _pelvis_rotations(self, values, observed, noisy) -> np.ndarray | None:
+        """Each frame's rotation into the pelvis frame, for a model trained in it (None: not one, or the input
+        never shows the joints that fix that frame; it is then repaired as it comes)."""
+        if not self.in_pelvis_frame:
+            return None
+        joints = frame_joints(self.skeleton)
+        mean_pose = np.asarray(self.config.normalisation.mean_pose, np.float64)
+        return pelvis_rotations(values, observed, mean_pose, joints, smooth=noisy)
 
     def _repair_sequences(self, values, observed, conf, noisy, fps, steps, samples, generator) -> np.ndarray:
         """Sequences (B, T, J, 3) at ``fps`` -> samples (S, B, T, J, 3), upsampled first (``upsampling``) or in
