@@ -201,6 +201,8 @@ def repair(
     steps: Optional[int] = typer.Option(None, help="Sampler steps: 50 = DDPM, fewer = DDIM (default: the model's)."),
     samples: Optional[int] = typer.Option(None, help="Samples averaged; their spread is the uncertainty."),
     denoise: bool = typer.Option(False, "--denoise", help="Let observed joints move too (noisy input from a pose estimator)."),
+    drop_outliers: bool = typer.Option(False, "--drop-outliers", help="Repair the observed joints flagged as outlier "
+                                       "jumps as if they were missing (they are flagged either way)."),
     seed: Optional[int] = typer.Option(None, min=0, max=SEED_MAX, help="Seed for reproducible samples (0 or more)."),
     fps: Optional[float] = typer.Option(None, help=FPS_HELP),
     skeleton: Optional[str] = typer.Option(None, help=SKELETON_HELP),
@@ -208,7 +210,9 @@ def repair(
     """Fill missing joints (and with --denoise clean noisy ones).
 
     Writes 'positions' (complete), 'observed_mask' (the observation mask used:
-    False = repaired) and, for the diffusion Repairer, 'uncertainty' (T, J) in mm.
+    False = repaired), 'outliers' (T, J: observed joints that jump off their track for a few frames, each
+    listed with its distance on the terminal; posefix.outliers) and, for the diffusion Repairer,
+    'uncertainty' (T, J) in mm.
 
     Many files: `posefix repair DIR -o OUTDIR` writes OUTDIR/<same relative path>.repaired.npz for every .npz
     under DIR, with a progress bar; outputs already there are skipped (rerun it after a crash), files that
@@ -238,11 +242,18 @@ def repair(
     stage = _repair_stage(method, model)
     if not stage.denoises and denoise:
         raise PosefixInputError(f"--denoise needs a stage that cleans observed joints; --method {method.value} does not")
+    from posefix.outliers import find_outliers
+
+    outliers = find_outliers(sequence.positions, sequence.mask)
+    for line in outliers.reasons(sequence.skeleton, sequence.fps):
+        err_console.print(f"outlier: {line}")
+    used = sequence.mask & ~outliers.mask if drop_outliers else sequence.mask
     options = {"steps": steps, "samples": samples, "denoise": denoise, "skeleton": sequence.skeleton}
-    result = stage.repair(sequence.positions, sequence.mask, confidence=sequence.confidence, fps=sequence.fps, seed=seed,
+    result = stage.repair(sequence.positions, used, confidence=sequence.confidence, fps=sequence.fps, seed=seed,
                           **{key: value for key, value in options.items() if key in stage.options})
     output = output or _default_output(source, "repaired")
-    extra = {} if result.uncertainty is None else {"uncertainty": result.uncertainty}
+    extra = {"outliers": outliers.mask} if result.uncertainty is None else {"uncertainty": result.uncertainty,
+                                                                             "outliers": outliers.mask}
     repaired = sequence.with_positions(result.positions, np.ones_like(sequence.mask))
     save(output, repaired, source=source, observed_mask=_provenance(sequence), **extra)
     console.print(f"wrote {output}: {int((~sequence.mask).sum())} missing joints filled with {method.value}")

@@ -11,14 +11,20 @@ from posefix.bench.protocols import WindowSet
 from posefix.bench.records import Record
 from posefix.corrupt import NOISY_PATTERNS, PATTERNS, corrupt
 from posefix.metrics import acceleration_error, joint_errors
+from posefix.outliers import find_outliers
 from posefix.pipeline import Pipeline
 from posefix.stages import RepairStage
 
 
-def corrupt_windows(clean: np.ndarray, pattern: str, skeleton: str, seed: int = 0):
-    """The same seeded corruption for every run: window i uses Generator([seed, i])."""
+def corrupt_windows(clean: np.ndarray, pattern: str, skeleton: str, seed: int = 0, *, jumps: bool = False):
+    """The same seeded corruption for every run: window i uses Generator([seed, i]). ``jumps``: also the (N, T, J)
+    outlier jumps the pattern made (all False for a pattern that makes none)."""
     corrupted = [corrupt(w, pattern, np.random.default_rng([seed, i]), skeleton) for i, w in enumerate(clean)]
-    return np.stack([c.positions for c in corrupted]), np.stack([c.mask for c in corrupted])
+    positions, mask = np.stack([c.positions for c in corrupted]), np.stack([c.mask for c in corrupted])
+    if not jumps:
+        return positions, mask
+    made = np.stack([c.jumps if c.jumps is not None else np.zeros_like(c.mask) for c in corrupted])
+    return positions, mask, made
 
 
 def _mean_error(pred, target, where) -> float:
@@ -54,7 +60,7 @@ def run_repair_bench(
     records: list[Record] = []
     common = dict(n_windows=len(clean), task="repair", protocol=windows.protocol)
     for pattern in patterns:
-        observed, mask = corrupt_windows(clean, pattern, windows.skeleton, seed)
+        observed, mask, jumps = corrupt_windows(clean, pattern, windows.skeleton, seed, jumps=True)
         missing = ~mask
         # The last frame has no later observation to go by, and it is the frame a forecaster reads most.
         last_missing = np.zeros_like(missing)
@@ -66,16 +72,26 @@ def run_repair_bench(
                                   seconds=0.0, **common))
             records.append(Record(f"input (no repair){suffix}", pattern, "acceleration error",
                                   acceleration_error(np.nan_to_num(observed), clean, mask), seconds=0.0, **common))
+            flagged = find_outliers(observed, mask).mask
+            if jumps.any():
+                found = (flagged & jumps).sum()
+                records.append(Record(f"outlier flags{suffix}", pattern, "precision", found / max(flagged.sum(), 1),
+                                      seconds=0.0, **common))
+                records.append(Record(f"outlier flags{suffix}", pattern, "recall", found / jumps.sum(),
+                                      seconds=0.0, **common))
         for name, method in methods.items():
             pipeline = Pipeline(pre=method)  # the code users run: the numbers are the Pipeline's
-            runs = [] if name in denoise_only else [(f"{name}{suffix}", False)]
+            runs = [] if name in denoise_only else [(f"{name}{suffix}", False, False)]
             if noisy and method.denoises:
-                runs.append((f"{name} (denoise){suffix}", True))
-            for label, denoise in runs:
+                runs.append((f"{name} (denoise){suffix}", True, False))
+                # What flagging the jumps (posefix.outliers) and repairing them as missing buys.
+                runs.append((f"{name} (denoise, outliers dropped){suffix}", True, True))
+            for label, denoise, drop in runs:
                 options = {key: value for key, value in (("samples", samples), ("steps", steps), ("denoise", denoise))
                            if key in method.options}
                 start = time.perf_counter()
-                result = pipeline(observed, mask, fps=windows.fps, seed=seed, repair_options=options)
+                used = mask & ~flagged if drop else mask
+                result = pipeline(observed, used, fps=windows.fps, seed=seed, repair_options=options)
                 seconds = time.perf_counter() - start
                 records.append(Record(label, pattern, "r-ADE", _mean_error(result.repaired, clean, missing), seconds=seconds, **common))
                 records.append(Record(label, pattern, "r-ADE last frame", _mean_error(result.repaired, clean, last_missing),

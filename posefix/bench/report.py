@@ -24,6 +24,11 @@ def repair_tables(records: list[Record]) -> list[Table]:
         chosen = [r for r in records if r.metric == metric]
         if chosen:
             tables.append(pivot_table(chosen, title, rows="method", columns="corruption"))
+    flags = [r for r in records if r.metric in ("precision", "recall")]
+    if flags:
+        rows = [Record(f"{r.method}: {r.corruption}", r.corruption, r.metric, r.value, r.n_windows, r.seconds) for r in flags]
+        tables.append(pivot_table(rows, "outlier flags (posefix.outliers) against the jumps the corruption made",
+                                  rows="method", columns="metric", fmt="{:.2f}"))
     within = [r for r in records if r.metric in ("within uncertainty", "uncertainty rank correlation")]
     if within:
         rows = [Record(f"{r.method}: {'fraction within' if r.metric == 'within uncertainty' else 'rank correlation'}",

@@ -44,6 +44,7 @@ class Corrupted:
     positions: np.ndarray  # (T, J, 3) float32, NaN where missing, noisy where the pattern adds noise
     mask: np.ndarray  # (T, J) bool, True = observed
     noisy: bool  # whether observed joints carry added noise
+    jumps: np.ndarray | None = None  # (T, J) bool: the outlier jumps the pattern made (estimator only)
 
 
 def _random_joints(shape, p, rng) -> np.ndarray:
@@ -86,13 +87,15 @@ def _correlated_noise(frames, joints, rms_mm, rng, correlation_frames=8.0) -> np
 def _estimator(clean, skeleton, rng) -> tuple[np.ndarray, np.ndarray]:
     frames, joints, _ = clean.shape
     noisy = clean + _correlated_noise(frames, joints, 50.0, rng)
+    jumps = np.zeros((frames, joints), bool)
     # Occasional outliers: a joint jumps 150-400 mm away for 1-3 frames.
     for _ in range(rng.poisson(0.02 * frames)):
         j, t, length = rng.integers(joints), rng.integers(frames), rng.integers(1, 4)
         direction = rng.standard_normal(3)
         noisy[t:t + length, j] += direction / np.linalg.norm(direction) * rng.uniform(150.0, 400.0)
+        jumps[t:t + length, j] = True
     mask = _random_joints((frames, joints), 0.1, rng)
-    return noisy, mask
+    return noisy, mask, jumps
 
 
 def corrupt(positions, pattern: str, rng: np.random.Generator | int, skeleton: str) -> Corrupted:
@@ -104,7 +107,7 @@ def corrupt(positions, pattern: str, rng: np.random.Generator | int, skeleton: s
         rng = np.random.default_rng(rng)
     skel = skeletons.get(skeleton)
     shape = clean.shape[:2]
-    noisy_values = clean
+    noisy_values, jumps = clean, None
     if (match := re.fullmatch(r"random-joints-(0(?:\.\d+)?|1(?:\.0+)?)", pattern)):
         mask = _random_joints(shape, float(match.group(1)), rng)
     elif pattern in ("leg-arm", "leg-arm-mirrored"):
@@ -118,8 +121,8 @@ def corrupt(positions, pattern: str, rng: np.random.Generator | int, skeleton: s
         noisy_values = clean + rng.normal(0.0, sigma, clean.shape)
         mask = _limb_dropout(shape, skel.limb("left_leg") + skel.limb("right_leg"), 0.5, rng)
     elif pattern == "estimator":
-        noisy_values, mask = _estimator(clean, skel, rng)
+        noisy_values, mask, jumps = _estimator(clean, skel, rng)
     else:
         raise PosefixInputError(f"unknown corruption {pattern!r}; choose one of {', '.join(PATTERNS + MIRRORED_PATTERNS)}")
     out = np.where(mask[..., None], noisy_values, np.nan).astype(np.float32)
-    return Corrupted(positions=out, mask=mask, noisy=noisy_values is not clean)
+    return Corrupted(positions=out, mask=mask, noisy=noisy_values is not clean, jumps=None if jumps is None else jumps & mask)
