@@ -1,4 +1,5 @@
-"""Long sequences: time and peak memory of one repair against the sequence's length.
+"""Long sequences: time and peak memory of one repair against the sequence's length (and the memory beyond the
+arrays the repair returns: the positions, the uncertainty and the samples).
 
 Each length runs in a fresh process (peak memory is a process's high-water mark): the test-split
 recordings at 25 fps, joined and repeated to the length, with 20% of joints missing at random.
@@ -43,11 +44,12 @@ def measure(method: str, frames: int, model: str = "cmu25", data=None, threads: 
     stage = Repairer.from_pretrained(model) if method == "repairer" else LinearInterpolation()
     stage.repair(values[:100], seed=0)  # loaded and warmed up before the baseline is taken
     start_mb, start = _peak_mb(), time.perf_counter()
-    out = stage.repair(values, seed=0).positions
+    result = stage.repair(values, seed=0)
     seconds = time.perf_counter() - start
-    assert np.isfinite(out).all()
+    assert np.isfinite(result.positions).all()
+    returned = sum(a.nbytes for a in (result.positions, result.uncertainty, result.samples) if a is not None)
     return {"method": method, "frames": frames, "seconds": seconds, "peak_mb_above_start": _peak_mb() - start_mb,
-            "input_mb": values.nbytes / 2**20}
+            "input_mb": values.nbytes / 2**20, "output_mb": returned / 2**20}
 
 
 def run_long_bench(lengths, *, model: str = "cmu25", data=None, methods=("linear-interp", "repairer"),
@@ -65,6 +67,11 @@ def run_long_bench(lengths, *, model: str = "cmu25", data=None, methods=("linear
                 Record(method, metric="ms per frame", value=1000 * found["seconds"] / frames, **common),
                 Record(method, metric="peak MB above start", value=found["peak_mb_above_start"], **common),
                 Record(method, metric="input MB", value=found["input_mb"], **common),
+                Record(method, metric="output MB", value=found["output_mb"], **common),
+                # What the repair needs beyond the arrays it returns: flat in the length when long input is segmented.
+                # (0 where the output fitted under the high-water mark the process had already reached)
+                Record(method, metric="working MB", value=max(found["peak_mb_above_start"] - found["output_mb"], 0.0),
+                       **common),
             ]
             if on_progress:
                 on_progress()

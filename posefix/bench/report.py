@@ -70,5 +70,6 @@ def long_table(records: list[Record]) -> Table:
     rows = [Record(f"{r.method}: {r.corruption}", r.corruption, r.metric, r.value, r.n_windows, r.seconds) for r in records]
     table = pivot_table(rows, "one repair of a long sequence (20% of joints missing, 2 threads)", rows="method",
                         columns="metric", fmt="{:.2f}")
-    table.caption = "peak MB above start: the process's memory high-water mark during the repair, above what it held before"
+    table.caption = ("peak MB above start: the process's memory high-water mark during the repair, above what it held "
+                     "before; working MB: that less the output (positions, uncertainty and samples returned)")
     return table

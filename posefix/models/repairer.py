@@ -40,6 +40,11 @@ NOISY_CONFIDENCE = 0.5
 RIGID_TOLERANCE_MM = 5.0
 # Windows sampled in one batch: bounds memory whatever the sequence's length.
 WINDOW_CHUNK = 128
+# Longer sequences are repaired in segments of this many frames (with context either side): the working memory
+# then stays flat in the length.
+SEGMENT_FRAMES = 4096
+# A gap crossing a segment's cut is held whole in the segment's context up to this many frames.
+MAX_GAP_REACH = 4 * SEGMENT_FRAMES
 
 
 class Normalisation(BaseModel):
@@ -340,10 +345,56 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         body_frame: bool | None = None,
         **unknown,
     ) -> RepairResult:
-        result, _ = self._repair(positions, mask, confidence=confidence, fps=fps, seed=seed, steps=steps, samples=samples,
-                                 denoise=denoise, keep_lengths=keep_lengths, skeleton=skeleton, body_frame=body_frame,
-                                 **unknown)
+        options = dict(fps=fps, steps=steps, samples=samples, denoise=denoise, keep_lengths=keep_lengths,
+                       skeleton=skeleton, body_frame=body_frame, **unknown)
+        values = check_positions(positions, self.skeleton, min_frames=2)
+        if values.shape[-3] > SEGMENT_FRAMES + 2 * self._context(fps):
+            return self._repair_in_segments(values, mask, confidence, seed, options)
+        result, _ = self._repair(values, mask, confidence=confidence, seed=seed, **options)
         return result
+
+    def _context(self, fps) -> int:
+        """Frames of context either side of a segment: two windows at the rate the input is repaired at."""
+        rate = self.config.fps if fps is None else check_fps(fps)
+        return 2 * self.config.window * max(self.rate_phases(rate), 1)
+
+    def _repair_in_segments(self, values, mask, confidence, seed, options) -> RepairResult:
+        """A long sequence in segments of about ``SEGMENT_FRAMES`` frames, each repaired with context either side
+        that holds every gap crossing its cut whole; only the segment's own frames are kept, written into the
+        outputs, so the memory used beyond input and output does not grow with the length. Segment k draws
+        with ``seed + k``."""
+        observed = check_mask(mask, values)
+        conf = check_confidence(confidence, observed)
+        single = values.ndim == 3
+        if single:
+            values, observed = values[None], observed[None]
+            conf = None if conf is None else conf[None]
+        context = self._context(options["fps"])
+        samples = self.config.default_samples if options["samples"] is None else check_count(options["samples"], "samples")
+        batch, frames, joints = observed.shape
+        positions = np.empty(values.shape, np.float32)
+        uncertainty = np.empty(observed.shape, np.float32)
+        draws = np.empty((samples,) + values.shape, np.float32)
+        cuts = list(range(0, frames, SEGMENT_FRAMES))[1:]
+        if cuts and frames - cuts[-1] < SEGMENT_FRAMES // 2:
+            cuts.pop()  # no short last segment
+        bounds = list(zip([0] + cuts, cuts + [frames]))
+        for b in range(batch):
+            for k, (start, stop) in enumerate(bounds):
+                lo = max(0, start - max(context, _gap_reach(observed[b], start, backward=True)))
+                hi = min(frames, stop + max(context, _gap_reach(observed[b], stop - 1, backward=False)))
+                if not observed[b, lo:hi].any():  # inside a block missing whole: reach the observations around it
+                    seen = np.flatnonzero(observed[b].any(axis=1))
+                    lo, hi = min(lo, seen[seen < lo].max(initial=0)), max(hi, seen[seen >= hi].min(initial=frames - 1) + 1)
+                part, _ = self._repair(values[b, lo:hi], observed[b, lo:hi], confidence=None if conf is None else conf[b, lo:hi],
+                                       seed=None if seed is None else seed + k, **{**options, "samples": samples})
+                keep = slice(start - lo, stop - lo)
+                positions[b, start:stop] = part.positions[keep]
+                uncertainty[b, start:stop] = part.uncertainty[keep]
+                draws[:, b, start:stop] = part.samples[:, keep]
+        if single:
+            return RepairResult(positions[0], uncertainty[0], draws[:, 0])
+        return RepairResult(positions, uncertainty, draws)
 
     def _repair(self, positions, mask=None, *, confidence=None, fps=None, seed=None, steps=None, samples=None,
                 denoise=False, keep_lengths=True, skeleton=None, body_frame=None, **unknown):
@@ -560,6 +611,18 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         noise = torch.randn((samples,) + fallback.shape, generator=generator).numpy()
         noise -= noise.mean(axis=0, keepdims=True)
         return (fallback[None] + scale[None] * noise).astype(np.float32)
+
+
+def _gap_reach(mask: np.ndarray, frame: int, backward: bool) -> int:
+    """(T, J) mask: how many frames from ``frame`` (backward or forward) the gaps of the joints missing there reach
+    to their next observation (bounded by ``MAX_GAP_REACH``), so a segment's context holds those gaps whole."""
+    missing = ~mask[frame]
+    if not missing.any():
+        return 0
+    track = mask[max(0, frame - MAX_GAP_REACH):frame + 1][::-1] if backward else mask[frame:frame + MAX_GAP_REACH + 1]
+    seen = track[:, missing]
+    first = np.where(seen.any(axis=0), seen.argmax(axis=0), len(track))
+    return int(first.max()) + 1
 
 
 def _spread(draws: np.ndarray) -> np.ndarray:
