@@ -158,10 +158,13 @@ timed in the same run: {reference_ms / default_ms:.0f}x slower than the default 
 """ if speed else ""
     ablation_text = ""
     if ablation:
-        from posefix.models.repairer import INFERENCE_STEPS
+        from posefix.models.repairer import BODY_FRAME_STEP, INFERENCE_STEPS
 
         full = [r for r in rade if r["method"] == "repairer" and r["kind"] == "deployable"]
-        steps = "\n".join(f"- `{step}`: {INFERENCE_STEPS[step]}" for step in config.get("inference", []))
+        described = dict(INFERENCE_STEPS, **{BODY_FRAME_STEP: "each frame is turned into the pelvis frame the model was "
+                                             "trained in, and the repair turned back (posefix.body_frame)"})
+        listed = ([BODY_FRAME_STEP] if any(BODY_FRAME_STEP in r["method"] for r in ablation) else []) + config.get("inference", [])
+        steps = "\n".join(f"- `{step}`: {described[step]}" for step in listed)
         ablation_text = f"""
 ## What each inference step buys (`posefix bench --task repair --ablate`)
 
@@ -209,6 +212,22 @@ rank correlation with the error:
 
 {markdown_table(rows, 'method', 'metric', '{:.2f}')}
 """
+    denoise_text = ""
+    for metric, title in (("MPJPE", "MPJPE (mm) over every joint against the truth (the input row: its observed joints)"),
+                          ("acceleration error", "Acceleration error (mm/frame^2) against the truth")):
+        chosen = [r for r in repair if r["metric"] == metric]
+        if chosen:
+            denoise_text += f"\n{title}, noisy patterns, beside the smoothing baselines:\n\n{markdown_table(chosen, 'method', 'corruption')}\n"
+    protocol = rade[0].get("protocol", "cmu25@25fps")
+    windows_text = "P1 test windows" if protocol == "cmu25@25fps" else f"{protocol} test windows"
+    from posefix.io.dataset import dataset_of
+
+    dataset = dataset_of(config["skeleton"])
+    licence_text = f"""
+## Data licence
+
+Trained on {dataset.title}. {dataset.licence}. The weights are shipped for research use under the data's terms.
+"""
     name = json.loads((folder / PROVENANCE).read_text())["recipe"]
     card = f"""# {name}
 
@@ -221,7 +240,7 @@ each gap, with a `{net['kind']}` denoiser ({net['depth']} layers, width {net['wi
 exactly unless `denoise=True` or a confidence below 1 is given. {rigid_text}
 
 {training_section(folder, config)}
-## Repair benchmark (`posefix bench --task repair`, P1 test windows, {rade[0]['n_windows']} windows)
+## Repair benchmark (`posefix bench --protocol {protocol} --task repair`, {windows_text}, {rade[0]['n_windows']} windows)
 
 r-ADE (mm) on the joints missing in the input. Repairer rows are deployable: the mean of
 5 samples from the default sampler. The oracle row picks the best sample per window with the ground truth
@@ -232,8 +251,8 @@ and is not usable at run time.
 Error (mm) on observed but noisy joints, before (input) and after repair:
 
 {markdown_table(observed, 'method', 'corruption')}
-
+{denoise_text}
 {speed_text}
-{uncertainty_text}{sampler_text}{ablation_text}{ends_text}{mirrored_text}{limits}"""
+{uncertainty_text}{sampler_text}{ablation_text}{ends_text}{mirrored_text}{limits}{licence_text}"""
     atomic_write(folder / "CARD.md", lambda tmp: Path(tmp).write_text(card))
     return folder / "CARD.md"

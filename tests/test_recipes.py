@@ -173,7 +173,9 @@ def test_card_is_written_from_provenance_and_records(few_files, tmp_path):
 
     records = [record("linear-interp", "r-ADE", 13.3), record("pca", "r-ADE", 10.3), record("repairer", "r-ADE", 4.4),
                record("repairer without rigid-projection", "r-ADE", 4.9), record("repairer", "within uncertainty", 0.91),
-               record("repairer", "uncertainty rank correlation", 0.72)]
+               record("repairer", "uncertainty rank correlation", 0.72), record("input (no repair)", "MPJPE", 46.7, "estimator"),
+               record("savitzky-golay (7, 2) (denoise)", "MPJPE", 45.0, "estimator"),
+               record("repairer (denoise)", "acceleration error", 3.2, "estimator")]
     (tmp_path / "repair.json").write_text(json.dumps(records))
     result = CliRunner().invoke(app, ["card", str(final), "--repair", str(tmp_path / "repair.json")])
     assert result.exit_code == 0, result.output
@@ -182,6 +184,9 @@ def test_card_is_written_from_provenance_and_records(few_files, tmp_path):
     assert "posefix train --recipe cmu25-repairer" in card and "*.iterations=3" in card  # the overrides are named
     assert "| repairer without rigid-projection | 4.9 |" in card
     assert "| test windows: fraction within | 0.91 |" in card and "held-out train files (fitted there)" in card
+    assert "| savitzky-golay (7, 2) (denoise) | 45.0 |" in card and "| repairer (denoise) | 3.2 |" in card
+    assert "`posefix bench --protocol cmu25@25fps --task repair`, P1 test windows" in card
+    assert "## Data licence" in card and "CMU Graphics Lab" in card
     assert "## Sampler choice" in card and json.loads((final / "provenance.json").read_text())["weights_sha256"] in card
     bare = tmp_path / "bare"
     bare.mkdir()
