@@ -20,6 +20,7 @@ import numpy as np
 
 from posefix.errors import PosefixError, PosefixInputError
 from posefix.io import load, save
+from posefix.outliers import find_outliers
 from posefix.stages import RepairStage
 
 
@@ -70,12 +71,15 @@ def shard() -> tuple[int, int]:
 
 def repair_files(inputs: list[tuple[Path, Path]], out_dir: Path, stage: RepairStage, *, options: dict | None = None,
                  fps: float | None = None, skeleton: str | None = None, seed: int | None = None, batch_files: int = 16,
-                 on_file: Callable[[Path, str], None] | None = None) -> BatchReport:
-    """Repair this process's share of ``inputs`` into ``out_dir``; returns what happened to each."""
+                 on_file: Callable[[Path, str], None] | None = None, drop_outliers: bool = False) -> BatchReport:
+    """Repair this process's share of ``inputs`` into ``out_dir``; returns what happened to each. Outlier jumps are
+    flagged in every output (posefix.outliers); ``drop_outliers`` repairs them as missing."""
     rank, world = shard()
     report = BatchReport()
     started = time.perf_counter()
-    todo = []
+    # A first pass reads each file only to check it and to group it; a group's files are read again when it is
+    # repaired, so memory holds one batch of files, not all of them.
+    groups: dict[tuple, list] = {}
     for source, relative in inputs[rank::world]:
         target = output_for(relative, out_dir)
         if target.is_file():
@@ -84,33 +88,33 @@ def repair_files(inputs: list[tuple[Path, Path]], out_dir: Path, stage: RepairSt
                 on_file(source, "skipped")
             continue
         try:
-            sequence = load(source, fps=fps, skeleton=skeleton)
+            seq = load(source, fps=fps, skeleton=skeleton)
         except PosefixError as exc:
             report.failed[source] = str(exc)
             if on_file:
                 on_file(source, "failed")
             continue
-        todo.append((source, target, sequence))
-    groups: dict[tuple, list] = {}
-    for item in todo:
-        seq = item[2]
-        groups.setdefault((seq.skeleton, seq.fps, seq.num_frames, seq.confidence is not None), []).append(item)
-    for items in groups.values():
-        for start in range(0, len(items), batch_files):
-            _repair_group(items[start:start + batch_files], stage, options or {}, seed, report, on_file)
+        groups.setdefault((seq.skeleton, seq.fps, seq.num_frames, seq.confidence is not None), []).append((source, target))
+    for files in groups.values():
+        for start in range(0, len(files), batch_files):
+            items = [(source, target, load(source, fps=fps, skeleton=skeleton))
+                     for source, target in files[start:start + batch_files]]
+            _repair_group(items, stage, options or {}, seed, report, on_file, drop_outliers)
     report.seconds = time.perf_counter() - started
     return report
 
 
-def _repair_group(items, stage: RepairStage, options: dict, seed, report: BatchReport, on_file) -> None:
+def _repair_group(items, stage: RepairStage, options: dict, seed, report: BatchReport, on_file, drop_outliers: bool) -> None:
     """One repair call for files of one skeleton, rate and length; if it fails, each file alone, so that one bad
     file does not take the others with it."""
     sequences = [seq for _, _, seq in items]
     first = sequences[0]
     kwargs = {k: v for k, v in {**options, "skeleton": first.skeleton}.items() if k in stage.options}
+    positions, mask = np.stack([s.positions for s in sequences]), np.stack([s.mask for s in sequences])
+    outliers = find_outliers(positions, mask).mask
     try:
         confidence = np.stack([s.confidence for s in sequences]) if first.confidence is not None else None
-        result = stage.repair(np.stack([s.positions for s in sequences]), np.stack([s.mask for s in sequences]),
+        result = stage.repair(positions, mask & ~outliers if drop_outliers else mask,
                               confidence=confidence, fps=first.fps, seed=seed, **kwargs)
     except PosefixError as exc:
         if len(items) == 1:
@@ -119,11 +123,12 @@ def _repair_group(items, stage: RepairStage, options: dict, seed, report: BatchR
                 on_file(items[0][0], "failed")
             return
         for item in items:
-            _repair_group([item], stage, options, seed, report, on_file)
+            _repair_group([item], stage, options, seed, report, on_file, drop_outliers)
         return
     window = getattr(getattr(stage, "config", None), "window", None) or first.num_frames
     for i, (source, target, sequence) in enumerate(items):
-        extra = {} if result.uncertainty is None else {"uncertainty": result.uncertainty[i]}
+        extra = {"outliers": outliers[i]} if result.uncertainty is None else {"uncertainty": result.uncertainty[i],
+                                                                              "outliers": outliers[i]}
         repaired = sequence.with_positions(result.positions[i], np.ones_like(sequence.mask))
         target.parent.mkdir(parents=True, exist_ok=True)
         save(target, repaired, source=source, observed_mask=sequence.extras.get("observed_mask", sequence.mask), **extra)

@@ -235,7 +235,7 @@ def repair(
         if not stage.denoises and denoise:
             raise PosefixInputError(f"--denoise needs a stage that cleans observed joints; --method {method.value} does not")
         _repair_many(sources, output, stage, {"steps": steps, "samples": samples, "denoise": denoise}, fps, skeleton,
-                     seed, batch_files)
+                     seed, batch_files, drop_outliers)
         return
     source = sources[0]
     sequence = _load(source, fps, skeleton)
@@ -311,7 +311,7 @@ def _stream_frames(source, stream_format: str):
         yield frame, None if confidence is None else np.asarray(confidence, np.float32)
 
 
-def _repair_many(sources, output, stage, options, fps, skeleton, seed, batch_files) -> None:
+def _repair_many(sources, output, stage, options, fps, skeleton, seed, batch_files, drop_outliers) -> None:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     from posefix.batch import find_inputs, repair_files, shard
@@ -328,7 +328,7 @@ def _repair_many(sources, output, stage, options, fps, skeleton, seed, batch_fil
         bar = progress.add_task("files", total=mine)
         report = repair_files(inputs, output, stage, options={k: v for k, v in options.items() if k in stage.options},
                               fps=fps, skeleton=skeleton, seed=seed, batch_files=batch_files,
-                              on_file=lambda path, state: progress.advance(bar))
+                              on_file=lambda path, state: progress.advance(bar), drop_outliers=drop_outliers)
     who = f" (process {rank + 1} of {world})" if world > 1 else ""
     console.print(f"repaired {len(report.done)} file(s) into {output}{who}, skipped {len(report.skipped)} already there, "
                   f"{len(report.failed)} failed; {report.seconds:.1f} s, "

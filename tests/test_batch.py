@@ -74,7 +74,9 @@ def test_batched_files_match_the_same_files_repaired_alone(recordings, tmp_path,
     for file in files[:2]:
         alone = tmp_path / f"{file.stem}.alone.npz"
         assert run_cli("repair", file, "-o", alone, "--method", "linear").exit_code == 0
-        np.testing.assert_array_equal(load(alone).positions, load(tmp_path / "batched" / f"{file.stem}.repaired.npz").positions)
+        batched = load(tmp_path / "batched" / f"{file.stem}.repaired.npz")
+        np.testing.assert_array_equal(load(alone).positions, batched.positions)
+        np.testing.assert_array_equal(load(alone).extras["outliers"], batched.extras["outliers"])
 
 
 def test_inputs_and_outputs_are_named_clearly(recordings, tmp_path, run_cli):
