@@ -20,15 +20,15 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from posefix import skeletons
 from posefix.baselines import first_guess, interpolate_missing, interpolation_span
+from posefix.body_frame import frame_joints, from_pelvis_frame, pelvis_rotations, to_pelvis_frame
 from posefix.diffusion import NetworkConfig, build_network, make_sampler
 from posefix.errors import PosefixInputError
+from posefix.io.dataset import dataset_of
 from posefix.models.base import PretrainedModel
 from posefix.models.calibration import UncertaintyCalibration, noise_level
 from posefix.models.conditional import ConditionalDenoiser, DiffusionModelConfig
 from posefix.models.end_correction import EndCorrection, EndCorrectionConfig
 from posefix.rigid import RigidLengths, enforce_rigid_lengths, guess_on_rigid_lengths, measured_lengths
-from posefix.body_frame import frame_joints, from_pelvis_frame, pelvis_rotations, to_pelvis_frame
-from posefix.io.dataset import dataset_of
 from posefix.skeletons import LIMBS
 from posefix.stages import RepairResult, RepairStage
 from posefix.validate import check_confidence, check_count, check_fps, check_mask, check_output, check_positions, check_seed
@@ -497,9 +497,10 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
             repaired = from_pelvis_frame(repaired, rotations)
             for sample in draws:
                 sample[:] = from_pelvis_frame(sample, rotations)
-            kept = keep[..., 0] >= 1  # observations kept exactly, not turned there and back
-            repaired = np.where(kept[..., None], np.nan_to_num(original), repaired)
-            draws[:] = np.where(kept[None, ..., None], np.nan_to_num(original)[None], draws)
+            kept = (keep >= 1)[None]  # observations kept exactly, not turned there and back
+            as_given = np.nan_to_num(original)[None]
+            np.copyto(repaired, as_given[0], where=kept[0])
+            np.copyto(draws, as_given, where=kept)
         check_output(repaired, "the Repairer")
         # What the uncertainty is made of: the samples' spread, each gap's span and the sequence's noise level
         # (posefix.models.calibration).
