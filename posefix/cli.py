@@ -521,12 +521,15 @@ def bench(
                     methods[f"repairer without {step}"] = repairer.without(step)
             # Other rates re-read the P1 recordings; the Human3.6M protocols are scored at their own rate only.
             rates = list(dict.fromkeys(check_fps(r, "--rate") for r in rate)) if protocol == "cmu25@25fps" else [windows.fps]
-            bar = progress.add_task("repair", total=len(patterns) * len(methods) * (len(rates) + cameras))
+            # Seen from cameras: the ablation's rows other than the body frame's would repeat the protocol's own.
+            turned = {name: stage for name, stage in methods.items()
+                      if cameras and (" without " not in name or "body-frame" in name)}
+            bar = progress.add_task("repair", total=len(patterns) * (len(methods) * len(rates) + len(turned)))
             records = []
-            if cameras:
+            if turned:
                 from posefix.bench.protocols import seen_from_cameras
 
-                records += run_repair_bench(seen_from_cameras(windows, seed), methods, patterns=patterns, samples=samples,
+                records += run_repair_bench(seen_from_cameras(windows, seed), turned, patterns=patterns, samples=samples,
                                             steps=steps, seed=seed, on_progress=lambda: progress.advance(bar),
                                             suffix=" (camera frame)", denoise_only=smoothers)
             for fps in rates:
