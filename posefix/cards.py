@@ -55,13 +55,20 @@ def training_section(folder: Path, config: dict) -> str:
     provenance = json.loads((folder / PROVENANCE).read_text())
     machine = provenance["machine"]
     code = provenance["code"]
-    (root, files), = provenance["data"].items() if len(provenance["data"]) == 1 else (("?", {}),)
+    files = {name for listed in provenance["data"].values() for name in listed}
     held_out = {h for s in provenance["stages"] for h in s["config"].get("held_out") or []}
     overrides = f" with overrides {', '.join(provenance['overrides'])}" if provenance["overrides"] else ""
     stages = "\n".join(f"  {i}. `{s['name']}` ({s['task']}, {s['wall_time_s'] / 60:.1f} min): {_stage_summary(s)}"
                        for i, s in enumerate(provenance["stages"], 1))
     parents = "".join(f"\n- parent: `{name}`, weights sha256 `{sha}`" for name, sha in provenance["parents"].items())
     commit = f", commit {code['git_commit'][:10]}{' (uncommitted changes)' if code.get('git_dirty') else ''}" if code.get("git_commit") else ""
+    moved = provenance.get("checkout_at_end", {}).get("git_commit")
+    if moved:
+        commit += f"; the checkout moved to {moved[:10]} during the run, the stages ran the code they started with"
+    from posefix.io.dataset import dataset_of
+
+    dataset = dataset_of(config["skeleton"])
+    splits = f"train split and its {dataset.validation} split" if dataset.validation else "train split"
     return f"""## Training
 
 - command: `posefix train --recipe {provenance['recipe']} --out runs/{provenance['recipe']}`{overrides}
@@ -70,8 +77,8 @@ def training_section(folder: Path, config: dict) -> str:
 {stages}
 - wall time {provenance['wall_time_s'] / 60:.1f} min in all on {machine['machine']}, {machine['cpus']} CPUs,
   {machine['torch_threads']} torch threads (torch {machine['torch']}, posefix {code['posefix']}{commit})
-- data: CMU-Mocap train split, {len(files)} files (sha256 of each in `provenance.json`), {len(held_out)} of them held out of
-  training for validation; test files never seen{parents}
+- data: {dataset.title} {splits}, {len(files)} files (sha256 of each in `provenance.json`), {len(held_out)} train files
+  held out of training for validation; test files never seen{parents}
 - weights: half precision, sha256 `{config.get('weights_sha256')}`
 """
 

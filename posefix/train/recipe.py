@@ -270,6 +270,9 @@ def run_recipe(name_or_path: str | Path, out: str | Path, *, resume: bool = Fals
         outputs[stage.name] = out / stage.name / "final"  # every stage's model lands there
     parents = check_parents(recipe, configs, outputs)
     started = time.time()
+    # The code this process runs is the checkout as it was when it started (its modules are imported then): that is
+    # what a stage records, and a checkout that moved meanwhile is recorded beside it.
+    running_code = code_version()
     records = []
     for number, stage in enumerate(recipe.stages, 1):
         config = configs[stage.name]
@@ -289,7 +292,7 @@ def run_recipe(name_or_path: str | Path, out: str | Path, *, resume: bool = Fals
         record = {"name": stage.name, "task": stage.task, "config": resolved, "output": str(output),
                   "weights_sha256": sha256_of(output / WEIGHTS),
                   "wall_time_s": round(_wall_time(stage.task, output, stage_started), 1),
-                  "code": code_version()}
+                  "code": running_code}
         state["stages"][stage.name] = record
         _write_json(state_path, state)
         records.append(record)
@@ -303,9 +306,11 @@ def run_recipe(name_or_path: str | Path, out: str | Path, *, resume: bool = Fals
         "recipe": recipe.name, "recipe_sha256": recipe_sha, "kind": recipe.kind,
         "overrides": [f"{t}.{f}={json.dumps(v)}" for t, f, v in parsed],
         "parents": parents, "stages": records, "data": data_files(recipe.skeleton, data), "machine": machine_record(threads),
-        "code": code_version(), "wall_time_s": round(sum(r["wall_time_s"] for r in records), 1),
+        "code": running_code, "wall_time_s": round(sum(r["wall_time_s"] for r in records), 1),
         "weights_sha256": sha256_of(final / WEIGHTS),
     }
+    if code_version() != running_code:
+        provenance["checkout_at_end"] = code_version()
     _write_json(final / PROVENANCE, provenance)
     log(f"recipe {recipe.name}: {len(records)} stages, {provenance['wall_time_s'] / 60:.1f} min of stage time; wrote {final}")
     return final
