@@ -84,10 +84,14 @@ def training_section(folder: Path, config: dict) -> str:
 
 
 def write_repairer_card(folder: Path, repair: list[dict], speed: list[dict] | None = None, mirrored: list[dict] | None = None,
-                        limits: tuple[str, ...] = ()) -> Path:
-    """CARD.md of a Repairer folder from its config, its provenance and the benchmark's records."""
+                        limits: tuple[str, ...] = (), ablation_run: list[dict] | None = None) -> Path:
+    """CARD.md of a Repairer folder from its config, its provenance and the benchmark's records. ``ablation_run``: the
+    records of a separate `--ablate` run (e.g. on the quick subset), scored against its own full-model rows."""
     config = json.loads((folder / "config.json").read_text())
-    ablation = [r for r in repair if r["metric"] == "r-ADE" and " without " in r["method"] and r["kind"] == "deployable"]
+    source = ablation_run if ablation_run is not None else repair
+    ablation = [r for r in source if r["metric"] == "r-ADE" and " without " in r["method"] and r["kind"] == "deployable"]
+    baseline = [r for r in source if r["metric"] == "r-ADE" and r["method"] in ("repairer", "repairer (camera frame)")
+                and r["kind"] == "deployable"]
     repair = [r for r in repair if " without " not in r["method"]]
     rade = [r for r in repair if r["metric"] == "r-ADE"]
     last_frame = [r for r in repair if r["metric"] == "r-ADE last frame"]
@@ -167,7 +171,6 @@ timed in the same run: {reference_ms / default_ms:.0f}x slower than the default 
     if ablation:
         from posefix.models.repairer import BODY_FRAME_STEP, INFERENCE_STEPS
 
-        full = [r for r in rade if r["method"] == "repairer" and r["kind"] == "deployable"]
         described = dict(INFERENCE_STEPS, **{BODY_FRAME_STEP: "each frame is turned into the pelvis frame the model was "
                                              "trained in, and the repair turned back (posefix.body_frame)"})
         listed = ([BODY_FRAME_STEP] if any(BODY_FRAME_STEP in r["method"] for r in ablation) else []) + config.get("inference", [])
@@ -179,9 +182,10 @@ The steps around the network, in the order they run (config `inference`):
 
 {steps}
 
-r-ADE (mm), deployable, with one step switched off at a time (a step that cannot act for this model has no row):
+r-ADE (mm), deployable, with one step switched off at a time (a step that cannot act for this model has no row),
+on {baseline[0]['n_windows'] if baseline else '?'} windows:
 
-{markdown_table(full + ablation, 'method', 'corruption')}
+{markdown_table(baseline + ablation, 'method', 'corruption')}
 """
     uncertainty_text = ""
     within = [r for r in repair if r["metric"] == "within uncertainty" and r["method"] == "repairer"]

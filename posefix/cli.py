@@ -848,6 +848,8 @@ def card(
     mirrored: Optional[Path] = typer.Option(None, help="Records of the repair benchmark on leg-arm-mirrored and "
                                             "structured-leg-mirrored."),
     limit: Optional[list[str]] = typer.Option(None, help="A known limit, in one sentence (repeat the option)."),
+    ablation: Optional[Path] = typer.Option(None, help="Records of a separate `posefix bench --task repair --ablate` run "
+                                            "(e.g. --quick); default: the ablation rows of --repair, if any."),
 ):
     """Write a Repairer's CARD.md from its config, its provenance and the benchmark's JSON records."""
     from posefix.cards import write_repairer_card
@@ -857,14 +859,14 @@ def card(
         raise PosefixInputError(f"{folder}: no {PROVENANCE}; cards are written for models made by "
                                 "`posefix train --recipe` (its final/ folder)")
     records = {}
-    for name, path in (("repair", repair), ("speed", speed), ("mirrored", mirrored)):
+    for name, path in (("repair", repair), ("speed", speed), ("mirrored", mirrored), ("ablation", ablation)):
         if path is not None:
             try:
                 records[name] = json.loads(path.read_text())
             except json.JSONDecodeError as exc:
                 raise PosefixInputError(f"{path}: not the JSON `posefix bench --json` writes ({exc})") from None
     written = write_repairer_card(folder, records["repair"], records.get("speed"), records.get("mirrored"),
-                                  tuple(limit or ()))
+                                  tuple(limit or ()), records.get("ablation"))
     console.print(f"wrote {written}")
 
 
