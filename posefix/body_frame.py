@@ -38,11 +38,7 @@ def frame_joints(skeleton: str) -> list[int] | None:
 
 def _kabsch(reference: np.ndarray, seen: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """(N, K, 3) vectors seen, (K, 3) their reference, (N, K) weights -> (N, 3, 3) rotations R with seen ~ R reference."""
-    covariance = np.einsum("nk,nki,kj->nij", weights, seen, reference)
-    u, _, vt = np.linalg.svd(covariance)
-    sign = np.sign(np.linalg.det(u @ vt))
-    u[..., -1] *= sign[:, None]
-    return u @ vt
+    return _nearest_rotation(np.einsum("nk,nki,kj->nij", weights, seen, reference))
 
 
 def pelvis_rotations(positions: np.ndarray, mask: np.ndarray, mean_pose: np.ndarray, joints: list[int],
@@ -84,6 +80,7 @@ def pelvis_rotations(positions: np.ndarray, mask: np.ndarray, mean_pose: np.ndar
 
 
 def _nearest_rotation(matrices: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) -> the nearest rotation to each (the orthogonal factor of its SVD, a reflection turned proper)."""
     u, _, vt = np.linalg.svd(matrices)
     sign = np.sign(np.linalg.det(u @ vt))
     u[..., -1] *= sign[:, None]

@@ -169,10 +169,9 @@ timed in the same run: {reference_ms / default_ms:.0f}x slower than the default 
 """ if speed else ""
     ablation_text = ""
     if ablation:
-        from posefix.models.repairer import BODY_FRAME_STEP, INFERENCE_STEPS
+        from posefix.models.repairer import BODY_FRAME_DESCRIPTION, BODY_FRAME_STEP, INFERENCE_STEPS
 
-        described = dict(INFERENCE_STEPS, **{BODY_FRAME_STEP: "each frame is turned into the pelvis frame the model was "
-                                             "trained in, and the repair turned back (posefix.body_frame)"})
+        described = dict(INFERENCE_STEPS, **{BODY_FRAME_STEP: f"{BODY_FRAME_DESCRIPTION} (posefix.body_frame)"})
         listed = ([BODY_FRAME_STEP] if any(BODY_FRAME_STEP in r["method"] for r in ablation) else []) + config.get("inference", [])
         steps = "\n".join(f"- `{step}`: {described[step]}" for step in listed)
         ablation_text = f"""

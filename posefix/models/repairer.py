@@ -76,6 +76,7 @@ INFERENCE_STEPS = {
 # Not a listed step (models trained before it list theirs): where the model was trained in the pelvis frame, input
 # is turned into it frame by frame and the repair turned back (posefix.body_frame).
 BODY_FRAME_STEP = "body-frame"
+BODY_FRAME_DESCRIPTION = "each frame is turned into the pelvis frame the model was trained in, and the repair turned back"
 
 
 class RepairerConfig(DiffusionModelConfig):
@@ -347,10 +348,11 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
     ) -> RepairResult:
         options = dict(fps=fps, steps=steps, samples=samples, denoise=denoise, keep_lengths=keep_lengths,
                        skeleton=skeleton, body_frame=body_frame, **unknown)
-        values = check_positions(positions, self.skeleton, min_frames=2)
-        if values.shape[-3] > SEGMENT_FRAMES + 2 * self._context(fps):
+        shape = np.shape(positions)  # validated once, by the path taken
+        if len(shape) >= 3 and shape[-3] > SEGMENT_FRAMES and shape[-3] > SEGMENT_FRAMES + 2 * self._context(fps):
+            values = check_positions(positions, self.skeleton, min_frames=2)
             return self._repair_in_segments(values, mask, confidence, seed, options)
-        result, _ = self._repair(values, mask, confidence=confidence, seed=seed, **options)
+        result, _ = self._repair(positions, mask, confidence=confidence, seed=seed, **options)
         return result
 
     def _context(self, fps) -> int:
