@@ -4,15 +4,14 @@ Human3.6M's reader zeroes every frame's root rotation (the protocols do), so a m
 poses in the pelvis's own frame: hips on the x axis, the spine up. A 3D pose estimator reports the same body in
 its camera's frame. Each frame's rotation is found from the vectors root -> right hip, root -> left hip and
 root -> spine against the model's mean pose (a least-squares rotation, Kabsch), frames that see too little of them
-take the rotation interpolated between their neighbours (scipy's Slerp), and a noisy sequence has its rotations
-smoothed in time, so the estimator's jitter on three joints does not turn the whole body. A sequence already in the
-pelvis frame (its hips where the mean pose has them) keeps the identity.
+take the rotation interpolated between their neighbours (scipy's Slerp), and a noisy sequence has each rotation
+fitted to a window of frames at once, so the estimator's jitter on three joints does not turn the whole body. A
+sequence already in the pelvis frame (its hips where the mean pose has them) keeps the identity.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import savgol_filter
 from scipy.spatial.transform import Rotation, Slerp
 
 from posefix import skeletons
@@ -21,7 +20,6 @@ from posefix import skeletons
 FRAME_JOINTS = ("Hips", "RightUpLeg", "LeftUpLeg", "Spine1")
 # Weights of the three vectors: the hips fix the frame best (the spine bends).
 FRAME_WEIGHTS = np.array([1.0, 1.0, 0.5])
-SMOOTHING_FRAMES = 7
 # A sequence whose hips lie this close (mm, averaged over its frames) to the mean pose's is already in the pelvis
 # frame and is left as it is: the spine, which the rotation also reads, bends, so a found frame is a degree or two
 # off the exact one the model was trained in.
@@ -36,16 +34,15 @@ def frame_joints(skeleton: str) -> list[int] | None:
     return [names.index(name) for name in FRAME_JOINTS]
 
 
-def _kabsch(reference: np.ndarray, seen: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """(N, K, 3) vectors seen, (K, 3) their reference, (N, K) weights -> (N, 3, 3) rotations R with seen ~ R reference."""
-    return _nearest_rotation(np.einsum("nk,nki,kj->nij", weights, seen, reference))
-
-
 def pelvis_rotations(positions: np.ndarray, mask: np.ndarray, mean_pose: np.ndarray, joints: list[int],
-                     smooth: np.ndarray | None = None) -> np.ndarray | None:
+                     pool: np.ndarray | None = None) -> np.ndarray | None:
     """(B, T, J, 3) positions, (B, T, J) mask -> (B, T, 3, 3) each frame's rotation from the pelvis frame
-    (positions ~ R @ pelvis-frame positions), or None where no frame of a sequence fixes it. ``smooth`` (B,)
-    marks noisy sequences, whose rotations are smoothed over ``SMOOTHING_FRAMES`` frames."""
+    (positions ~ R @ pelvis-frame positions), or None where no frame of a sequence fixes it.
+
+    ``pool`` (B,) frames: a sequence's rotation at each frame is fitted to that many frames around it at once (kept
+    inside the sequence), not to the frame alone. Noisy sequences need it: a 50 mm error on a hip 130 mm from the
+    root turns a single frame's fit by tens of degrees, and one fit to a window of frames averages that out.
+    """
     root, children = joints[0], joints[1:]
     batch, frames = positions.shape[:2]
     vectors = np.nan_to_num(positions[:, :, children] - positions[:, :, root:root + 1]).astype(np.float64)
@@ -55,8 +52,12 @@ def pelvis_rotations(positions: np.ndarray, mask: np.ndarray, mean_pose: np.ndar
     fixed = seen[..., 2] & seen[..., :2].any(axis=-1)
     if not fixed.any(axis=1).all():
         return None
-    weights = seen * FRAME_WEIGHTS
-    rotations = _kabsch(reference, vectors.reshape(-1, 3, 3), weights.reshape(-1, 3)).reshape(batch, frames, 3, 3)
+    # Kabsch: the rotation nearest to the weighted sum of seen x reference outer products.
+    products = np.einsum("btk,btki,kj->btij", seen * FRAME_WEIGHTS, vectors, reference)
+    if pool is not None:
+        for b in np.flatnonzero(np.asarray(pool) > 1):
+            products[b], fixed[b] = _pooled(products[b], fixed[b], int(pool[b]))
+    rotations = _nearest_rotation(products.reshape(-1, 3, 3)).reshape(batch, frames, 3, 3)
     hips_seen = seen[..., :2, None]
     mean_hips = (vectors[:, :, :2] * hips_seen).sum(axis=1) / np.maximum(hips_seen.sum(axis=1), 1)  # (B, 2, 3)
     off = np.linalg.norm(mean_hips - reference[:2], axis=-1)
@@ -72,11 +73,18 @@ def pelvis_rotations(positions: np.ndarray, mask: np.ndarray, mean_pose: np.ndar
                 rotations[b] = rotations[b, known[0]]
             else:
                 rotations[b] = Slerp(known, Rotation.from_matrix(rotations[b, known]))(times).as_matrix()
-        if smooth is not None and smooth[b] and frames >= 3:
-            window = min(SMOOTHING_FRAMES, frames if frames % 2 else frames - 1)
-            averaged = savgol_filter(rotations[b], window, min(2, window - 1), axis=0, mode="interp")
-            rotations[b] = _nearest_rotation(averaged)
     return rotations.astype(np.float32)
+
+
+def _pooled(products: np.ndarray, fixed: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """(T, 3, 3) per-frame Kabsch products, (T,) frames that fix the frame -> the same summed over ``width`` frames
+    around each frame (the run shifted to stay inside the sequence)."""
+    frames = len(products)
+    width = min(width, frames)
+    start = np.clip(np.arange(frames) - width // 2, 0, frames - width)
+    summed = np.concatenate([np.zeros((1, 3, 3)), np.cumsum(products, axis=0)])
+    counts = np.concatenate([[0], np.cumsum(fixed)])
+    return summed[start + width] - summed[start], counts[start + width] > counts[start]
 
 
 def _nearest_rotation(matrices: np.ndarray) -> np.ndarray:

@@ -68,3 +68,22 @@ def test_motion_already_in_the_pelvis_frame_is_left_as_it_is(repairer, walk):
     np.testing.assert_array_equal(repairer.repair(holes, seed=0).positions,
                                   repairer.repair(holes, seed=0, body_frame=False).positions)
     assert repairer.active_steps()[0] == "body-frame" and "body-frame" not in repairer.without("body-frame").active_steps()
+
+
+def _angles_deg(rotations, truth):
+    return np.degrees((Rotation.from_matrix(rotations.reshape(-1, 3, 3)) * truth.inv()).magnitude())
+
+
+def test_a_noisy_sequence_has_its_pelvis_frame_fitted_to_a_window_of_frames(walk):
+    joints = frame_joints("h36m17")
+    camera = Rotation.from_euler("xyz", [-70, 20, 110], degrees=True)
+    rng = np.random.default_rng(3)
+    noisy = _turn(walk + rng.normal(0.0, 30.0, walk.shape).astype(np.float32), camera)[None]
+    mask = np.ones(noisy.shape[:3], bool)
+    per_frame = _angles_deg(pelvis_rotations(noisy, mask, walk.mean(axis=0), joints), camera)
+    pooled = _angles_deg(pelvis_rotations(noisy, mask, walk.mean(axis=0), joints, pool=np.array([25])), camera)
+    # The hips lie 130 mm from the root: 30 mm of noise turns a frame's own fit by about ten degrees.
+    assert np.median(per_frame) > 3 * np.median(pooled) and pooled.max() < 8.0
+    # A window as long as the sequence gives one rotation for all of its frames.
+    whole = pelvis_rotations(noisy, mask, walk.mean(axis=0), joints, pool=np.array([len(walk)]))[0]
+    np.testing.assert_allclose(whole, np.broadcast_to(whole[0], whole.shape), atol=1e-6)

@@ -450,15 +450,19 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         exact = observed & (trust >= 1)
         noisy = ((trust < 1) & observed).any(axis=(1, 2))
         original = values
-        use_frame = self.body_frame if body_frame is None else bool(body_frame)
-        rotations = self._pelvis_rotations(values, observed, noisy) if use_frame else None
-        if rotations is not None:
-            values = to_pelvis_frame(values, rotations)
         if self.config.rigid is not None:
+            # Lengths do not depend on the frame the poses are seen in: measured before any turn, so that a sequence
+            # found noisy has its pelvis frame fitted as a noisy one.
             lengths, stretch, spheres = measured_lengths(self.config.rigid, values, exact, RIGID_TOLERANCE_MM)
             # Joints said to be exact whose bones still stretch are noisy: neither measured nor anchors.
             stretched = (stretch > RIGID_TOLERANCE_MM) & self.runs("stretch-noise-detection")
             noisy = noisy | stretched
+        use_frame = self.body_frame if body_frame is None else bool(body_frame)
+        rotations = self._pelvis_rotations(values, observed, noisy, fps) if use_frame else None
+        if rotations is not None:
+            values = to_pelvis_frame(values, rotations)
+            if self.config.rigid is not None:  # the fixed-point spheres lie in the pelvis frame
+                spheres = measured_lengths(self.config.rigid, values, exact, RIGID_TOLERANCE_MM)[2]
         known = observed
         phases = self.rate_phases(fps) if self.upsampling(fps) == 1 else 1
         if phases > 1:
@@ -523,14 +527,16 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
     def repair_batch(self, positions, mask, confidence=None) -> RepairResult:
         return self.repair(positions, mask, confidence=confidence)
 
-    def _pelvis_rotations(self, values, observed, noisy) -> np.ndarray | None:
+    def _pelvis_rotations(self, values, observed, noisy, fps) -> np.ndarray | None:
         """Each frame's rotation into the pelvis frame, for a model trained in it (None: not one, or the input
-        never shows the joints that fix that frame; it is then repaired as it comes)."""
+        never shows the joints that fix that frame; it is then repaired as it comes). A noisy sequence's rotations
+        are fitted to one model window of frames at a time."""
         if not self.in_pelvis_frame:
             return None
         joints = frame_joints(self.skeleton)
         mean_pose = np.asarray(self.config.normalisation.mean_pose, np.float64)
-        return pelvis_rotations(values, observed, mean_pose, joints, smooth=noisy)
+        window = max(1, round(self.config.window * fps / self.config.fps))
+        return pelvis_rotations(values, observed, mean_pose, joints, pool=np.where(noisy, window, 1))
 
     def _repair_sequences(self, values, observed, conf, noisy, fps, steps, samples, generator) -> np.ndarray:
         """Sequences (B, T, J, 3) at ``fps`` -> samples (S, B, T, J, 3), upsampled first (``upsampling``) or in
