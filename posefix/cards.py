@@ -169,10 +169,11 @@ timed in the same run: {reference_ms / default_ms:.0f}x slower than the default 
 """ if speed else ""
     ablation_text = ""
     if ablation:
-        from posefix.models.repairer import BODY_FRAME_DESCRIPTION, BODY_FRAME_STEP, INFERENCE_STEPS
+        from posefix.models.repairer import INFERENCE_STEPS, RUNTIME_STEPS, run_order
 
-        described = dict(INFERENCE_STEPS, **{BODY_FRAME_STEP: f"{BODY_FRAME_DESCRIPTION} (posefix.body_frame)"})
-        listed = ([BODY_FRAME_STEP] if any(BODY_FRAME_STEP in r["method"] for r in ablation) else []) + config.get("inference", [])
+        described = dict(INFERENCE_STEPS, **RUNTIME_STEPS)
+        runtime = [step for step in RUNTIME_STEPS if any(f"without {step}" in r["method"] for r in ablation)]
+        listed = run_order(config.get("inference", []), runtime)
         steps = "\n".join(f"- `{step}`: {described[step]}" for step in listed)
         ablation_text = f"""
 ## What each inference step buys (`posefix bench --task repair --ablate`)

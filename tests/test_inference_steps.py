@@ -128,3 +128,18 @@ def test_bench_ablate_prints_a_row_per_step(shipped, data_root, tmp_path):
     assert {f"repairer without {step}" for step in shipped.active_steps()} <= set(rade)
     assert rade["repairer"] < rade["repairer without rigid-guess"]  # the model was trained from that guess
     assert any(r["metric"] == "within uncertainty" for r in records)
+
+
+def test_a_denoised_repair_is_smoothed_in_time_and_kept_observations_are_not(shipped, occluded, rng):
+    from posefix.metrics import acceleration_error
+
+    clean, mask = occluded
+    noisy = np.where(mask[..., None], clean + rng.normal(0.0, 30.0, clean.shape).astype(np.float32), np.nan)
+    plain = shipped.without("temporal-smoothing")
+    assert "temporal-smoothing" in shipped.active_steps() and "temporal-smoothing" not in plain.active_steps()
+    smoothed, rough = (m.repair(noisy, mask, seed=0, denoise=True).positions for m in (shipped, plain))
+    assert acceleration_error(smoothed, clean) < 0.6 * acceleration_error(rough, clean)
+    # Mostly the jitter goes: the positions move little (8.7 vs 8.6 mm a coordinate measured on this walk).
+    assert np.abs(smoothed - clean).mean() < 1.05 * np.abs(rough - clean).mean()
+    # Without denoise the noisy observations are kept as given, and nothing beside them is smoothed.
+    np.testing.assert_array_equal(shipped.repair(noisy, mask, seed=0).positions, plain.repair(noisy, mask, seed=0).positions)

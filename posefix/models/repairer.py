@@ -30,6 +30,7 @@ from posefix.models.conditional import ConditionalDenoiser, DiffusionModelConfig
 from posefix.models.end_correction import EndCorrection, EndCorrectionConfig
 from posefix.rigid import RigidLengths, enforce_rigid_lengths, guess_on_rigid_lengths, measured_lengths
 from posefix.skeletons import LIMBS
+from posefix.smoothing import SavitzkyGolay
 from posefix.stages import RepairResult, RepairStage
 from posefix.validate import check_confidence, check_count, check_fps, check_mask, check_output, check_positions, check_seed
 
@@ -73,10 +74,27 @@ INFERENCE_STEPS = {
 }
 
 
-# Not a listed step (models trained before it list theirs): where the model was trained in the pelvis frame, input
-# is turned into it frame by frame and the repair turned back (posefix.body_frame).
-BODY_FRAME_STEP = "body-frame"
-BODY_FRAME_DESCRIPTION = "each frame is turned into the pelvis frame the model was trained in, and the repair turned back"
+# Steps added after shipped models listed theirs: they run for every model unless switched off (Repairer.without).
+RUNTIME_STEPS = {
+    "body-frame": "each frame is turned into the pelvis frame the model was trained in, and the repair turned back "
+                  "(posefix.body_frame)",
+    "temporal-smoothing": "a denoised sequence's repair is smoothed in time (Savitzky-Golay, 0.2 s either side, order 2), so "
+                          "the network's noise-driven jitter from frame to frame does not reach the output",
+}
+BODY_FRAME_STEP, SMOOTHING_STEP = RUNTIME_STEPS
+# Chosen on Human3.6M's validation subject (S11, estimator noise, 25 fps): 4-7 frames either side gave the same
+# MPJPE and acceleration error, 3 a larger acceleration error, 10 a larger MPJPE.
+SMOOTHING_HALF_SECONDS = 0.2
+SMOOTHING_ORDER = 2
+
+
+def run_order(listed: list[str], runtime: list[str]) -> list[str]:
+    """A model's listed steps with the runtime ones it runs, in the order a repair runs them."""
+    steps = list(listed)
+    if SMOOTHING_STEP in runtime:  # after the network's repair, before anything that moves it onto rigid lengths
+        after = [i for i, step in enumerate(steps) if step in ("rigid-projection", "end-correction", "calibrated-uncertainty")]
+        steps.insert(after[0] if after else len(steps), SMOOTHING_STEP)
+    return ([BODY_FRAME_STEP] if BODY_FRAME_STEP in runtime else []) + steps
 
 
 class RepairerConfig(DiffusionModelConfig):
@@ -168,6 +186,7 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         self.end_correction = (EndCorrection(config.end_correction, config.network.joints)
                                if config.end_correction is not None else None)
         self.body_frame = True  # turn input into the pelvis frame where the model was trained in it (BODY_FRAME_STEP)
+        self.temporal_smoothing = True  # smooth a denoised sequence's repair in time (SMOOTHING_STEP)
 
     def weight_parts(self) -> dict[str, torch.nn.Module]:
         """The modules a model folder stores, by the prefix of their tensors' names (posefix.hub)."""
@@ -190,8 +209,8 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
                 "rigid-guess": not c.rigid_guess or c.rigid is None, "rigid-projection": c.rigid is None,
                 "stretch-noise-detection": c.rigid is None, "end-correction": self.end_correction is None,
                 "calibrated-uncertainty": c.uncertainty is None}
-        frame = [BODY_FRAME_STEP] if self.in_pelvis_frame and self.body_frame else []
-        return frame + [step for step in c.inference if not idle.get(step, False)]
+        runtime = {BODY_FRAME_STEP: self.in_pelvis_frame and self.body_frame, SMOOTHING_STEP: self.temporal_smoothing}
+        return [step for step in run_order(c.inference, [s for s, on in runtime.items() if on]) if not idle.get(step, False)]
 
     @property
     def in_pelvis_frame(self) -> bool:
@@ -200,12 +219,13 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
 
     def without(self, step: str) -> Repairer:
         """A copy that skips one inference step (same network and end correction): what the step buys."""
-        if step not in INFERENCE_STEPS and step != BODY_FRAME_STEP:
-            raise PosefixInputError(f"unknown inference step {step!r}; choose from {BODY_FRAME_STEP}, {', '.join(INFERENCE_STEPS)}")
+        if step not in INFERENCE_STEPS and step not in RUNTIME_STEPS:
+            raise PosefixInputError(f"unknown inference step {step!r}; choose from {', '.join([*RUNTIME_STEPS, *INFERENCE_STEPS])}")
         copy = Repairer(self.config.model_copy(update={"inference": [s for s in self.config.inference if s != step]}),
                         self.network)
         copy.end_correction = self.end_correction
         copy.body_frame = self.body_frame and step != BODY_FRAME_STEP
+        copy.temporal_smoothing = self.temporal_smoothing and step != SMOOTHING_STEP
         return copy
 
 
@@ -421,7 +441,8 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         sequence with exact observations at the model's rate (posefix.models.end_correction).
         A model trained in the pelvis frame (Human3.6M's) repairs each frame turned into it and returns it turned
         back (posefix.body_frame), so poses from any camera are repaired alike; ``body_frame=False`` skips that
-        (default: the model's ``body_frame``).
+        (default: the model's ``body_frame``). With ``denoise`` (or a confidence below 1) the repair is smoothed in
+        time before the rigid projection (``SMOOTHING_STEP``; the model's ``temporal_smoothing``).
         """
         self.check_options(unknown)
         if skeleton is not None and skeleton != self.skeleton:
@@ -449,6 +470,7 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         trust = conf if conf is not None else np.full(observed.shape, NOISY_CONFIDENCE if denoise else 1.0, np.float32)
         exact = observed & (trust >= 1)
         noisy = ((trust < 1) & observed).any(axis=(1, 2))
+        denoised = noisy.copy()  # observations the repair may move (kept noisy ones are not smoothed beside)
         original = values
         if self.config.rigid is not None:
             # Lengths do not depend on the frame the poses are seen in: measured before any turn, so that a sequence
@@ -484,6 +506,13 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         # In place from here on: the samples are the one array that grows with the length.
         draws *= 1 - keep
         draws += keep * clean_values
+        if self.temporal_smoothing and denoised.any():
+            window = 2 * max(1, round(SMOOTHING_HALF_SECONDS * fps)) + 1
+            everything = np.ones(repaired[denoised].shape[:-1], bool)
+            smoothed = SavitzkyGolay(window, SMOOTHING_ORDER).repair_batch(repaired[denoised], everything, denoise=True)
+            shift = (1 - keep[denoised]) * (smoothed.positions - repaired[denoised])
+            repaired[denoised] += shift
+            draws[:, denoised] += shift[None]  # every sample moves with the mean: the spread is unchanged
         if keep_lengths and self.config.rigid is not None and self.runs("rigid-projection"):
             lengths = np.where(stretched[:, None], self.config.rigid.reference_lengths, lengths)
             exact = exact & ~stretched[:, None, None]
