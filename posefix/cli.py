@@ -67,20 +67,24 @@ def _default_output(source: Path, tag: str) -> Path:
 
 @app.command()
 def convert(
-    source: Path = typer.Argument(..., help="CMU (117 columns) or Human3.6M (99 columns) exp-map text file, or 3D pose "
-                                  "estimator keypoints: .npy / .npz / .json of (frames, joints, 3), or (frames, joints, 4) "
-                                  "with a confidence in [0, 1] last."),
-    output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output .npz (default: SOURCE with .npz)."),
-    fps: Optional[float] = typer.Option(None, help="Exp-map files: the rate to resample to (default 25; CMU files are 120 Hz, "
-                                        "Human3.6M 50 Hz). Keypoints: the rate they were recorded at, when the file does not say."),
+    source: Path = typer.Argument(..., help="CMU (117 columns) or Human3.6M (99 columns) exp-map text file, a BVH file, "
+                                  "3D pose estimator keypoints: .npy / .npz / .json of (frames, joints, 3), or (frames, joints, 4) "
+                                  "with a confidence in [0, 1] last; or, with -o OUT.bvh, a complete posefix .npz to export."),
+    output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output .npz (default: SOURCE with .npz), or .bvh to "
+                                          "export a posefix .npz as a BVH rotation hierarchy."),
+    fps: Optional[float] = typer.Option(None, help="Exp-map and BVH files: the rate to resample to (default 25; CMU files are "
+                                        "120 Hz, Human3.6M 50 Hz, a BVH says its own). Keypoints: the rate they were recorded "
+                                        "at, when the file does not say."),
     skeleton: Optional[str] = typer.Option(None, help="Exp-map files: joint subset, cmu38/cmu25 or h36m32/h36m22/h36m17 "
-                                           "(default cmu25 / h36m22). Keypoints are always written as h36m17."),
+                                           "(default cmu25 / h36m22). A CMU BVH: cmu38 or cmu25 (default cmu25); other BVH "
+                                           "skeletons keep their own joints. Keypoints are always written as h36m17."),
     format: Optional[str] = typer.Option(None, "--format", help="Exp-map files: cmu or h36m; recognised from the column count when left out."),
     layout: Optional[str] = typer.Option(None, "--from", help="Keypoints: their joint layout, h36m17 (the order VideoPose3D, "
                                          "MotionBERT and mmpose write) or mediapipe33 (BlazePose world landmarks); "
                                          "recognised from the joint count when left out."),
     units: Optional[str] = typer.Option(None, help="Keypoints: m, cm, mm, or normalised (MotionBERT's image units, scaled "
-                                        "to Human3.6M's mean leg length); recognised from the leg length when left out."),
+                                        "to Human3.6M's mean leg length); recognised from the leg length when left out. "
+                                        "BVH: mm, cm, m, inch or asf (CMU's 1/0.45 inch); recognised from the bone lengths."),
     up: Optional[str] = typer.Option(None, help="Keypoints: y (y up), -y (y down, camera axes) or z (z up, world axes); "
                                      "recognised from the pelvis-to-head direction when left out."),
     swap_sides: bool = typer.Option(False, "--swap-sides", help="Keypoints: swap the left and right labels (a frequent "
@@ -94,6 +98,12 @@ def convert(
     from posefix.io import read_expmap, save
     from posefix.validate import check_fps
 
+    if output is not None and output.suffix.lower() == ".bvh":
+        _export_bvh(source, output, fps, skeleton)
+        return
+    if source.suffix.lower() == ".bvh":
+        _convert_bvh(source, output, fps, skeleton, units)
+        return
     if source.suffix.lower() in (".npy", ".npz", ".json"):
         _convert_keypoints(source, output, fps, layout, units, up, swap_sides)
         return
@@ -104,6 +114,81 @@ def convert(
     output = output or source.with_suffix(".npz")
     save(output, sequence, source=source)
     console.print(f"wrote {output}: {sequence.num_frames} frames at {fps:g} fps, skeleton {sequence.skeleton}")
+
+
+def _convert_bvh(source: Path, output, fps, skeleton, units) -> None:
+    from posefix import skeletons
+    from posefix.io import save
+    from posefix.io.bvh import UNITS_MM, cmu_positions, detect_units, is_cmu, read_bvh
+    from posefix.io.npz import atomic_savez
+    from posefix.io.resample import resample
+    from posefix.sequence import Sequence
+    from posefix.validate import check_fps
+
+    if units is not None and units not in UNITS_MM:
+        raise PosefixInputError(f"--units for a BVH file must be one of {', '.join(UNITS_MM)}, got {units!r}")
+    motion = read_bvh(source)
+    rate = check_fps(25.0 if fps is None else fps, "--fps")
+    output = output or source.with_suffix(".npz")
+    if output.suffix != ".npz":
+        raise PosefixInputError(f"{output}: the output is a .npz (or .bvh to export a posefix .npz)")
+    cmu = is_cmu(motion)
+    if cmu:
+        skeleton = skeleton or "cmu25"
+        if skeletons.get(skeleton).full != "cmu38":
+            raise PosefixInputError(f"{source} is a CMU BVH: --skeleton must be cmu38 or cmu25, got {skeleton!r}")
+        reference = np.linalg.norm(np.asarray(skeletons.get("cmu38").offsets_mm), axis=-1)
+    elif skeleton is not None:
+        raise PosefixInputError(f"{source}: its joints ({', '.join(motion.joint_names[:4])}, ...) are not the CMU "
+                                f"conversion's, so it cannot be read as {skeleton!r}; leave --skeleton out to keep its own joints")
+    else:
+        reference = np.linalg.norm(np.asarray(skeletons.get("h36m32").offsets_mm), axis=-1)  # a human's bones
+    if units is None:
+        units, note = detect_units(motion, float(reference[reference > 0].mean()))
+        err_console.print(f"[yellow]note:[/yellow] {note}", highlight=False)
+    scale = UNITS_MM[units]
+    if cmu:
+        from scipy.spatial.transform import Slerp
+
+        from posefix.io.resample import resample_times
+
+        positions, root = cmu_positions(motion, scale)
+        positions, _ = resample(positions, motion.fps, rate)
+        root, _ = resample(root, motion.fps, rate)
+        times = resample_times(len(motion.positions), motion.fps, rate)
+        turns = Slerp(np.arange(len(motion.positions)), motion.root_rotations)(times)
+        sequence = Sequence(positions=positions[:, list(skeletons.get(skeleton).full_indices)], fps=rate, skeleton=skeleton)
+        save(output, sequence, source=source, root_mm=root, root_rotation=turns.as_quat().astype(np.float32))
+        console.print(f"wrote {output}: {sequence.num_frames} frames at {rate:g} fps, skeleton {skeleton} "
+                      f"(from {motion.fps:g} Hz; root translation and rotation dropped as the protocol does, kept in "
+                      "'root_mm' and 'root_rotation' for the export)", highlight=False)
+        return
+    positions, _ = resample(motion.positions * scale, motion.fps, rate)
+    atomic_savez(output, {"positions": positions.astype(np.float32), "joint_names": np.array(motion.joint_names),
+                          "parents": np.array(motion.parents), "fps": np.array(rate)}, source=source)
+    console.print(f"wrote {output}: {len(positions)} frames at {rate:g} fps, {len(motion.joint_names)} joints of the "
+                  "file's own skeleton (mm, the file's axes; posefix's models need cmu or h36m joints)", highlight=False)
+
+
+def _export_bvh(source: Path, output: Path, fps, skeleton) -> None:
+    from scipy.spatial.transform import Rotation
+
+    from posefix.io.bvh import write_bvh
+
+    sequence = _load(source, fps, skeleton)
+    if not sequence.mask.all():
+        missing = int((~sequence.mask).sum())
+        raise PosefixInputError(f"{source}: {missing} joints are missing; BVH needs every joint in every frame: "
+                                f"repair it first (posefix repair {source})")
+    frames = sequence.num_frames
+    root = sequence.extras.get("root_mm")
+    turns = sequence.extras.get("root_rotation")  # what a conversion removed: x, y, z, w quaternions
+    write_bvh(output, sequence.positions, sequence.skeleton, sequence.fps,
+              root_mm=root if root is not None and root.shape == (frames, 3) else None,
+              root_rotation=Rotation.from_quat(turns) if turns is not None and turns.shape == (frames, 4) else None)
+    console.print(f"wrote {output}: {sequence.num_frames} frames at {sequence.fps:g} fps, {sequence.skeleton} as a BVH "
+                  "hierarchy in mm, y up (the twist of each bone about its axis is not in positions, so it is left out)",
+                  highlight=False)
 
 
 def _convert_keypoints(source, output, fps, layout, units, up, swap_sides) -> None:
