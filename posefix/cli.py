@@ -32,8 +32,8 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-train_app = typer.Typer(help="Train the models posefix ships, on the CMU-Mocap train split: a whole recipe "
-                        "(`posefix train --recipe cmu25-repairer --out runs/r`), or one step of one.")
+train_app = typer.Typer(help="Train the models posefix ships, on their data set's train split: a whole recipe "
+                        "(`posefix train --recipe cmu25-repairer --out runs/r`), or one step of one (on CMU-Mocap).")
 app.add_typer(train_app, name="train")
 # Wide tables when the output is a file or a pipe (rich would cut them to 80 columns).
 console = Console(width=None if sys.stdout.isatty() else 200)
@@ -695,8 +695,8 @@ def _shipped_or(choice: str | None, kind: str, skeleton: str, fps: float) -> str
 def train_callback(
     ctx: typer.Context,
     recipe: Optional[str] = typer.Option(None, help="Run every stage that makes a shipped model, from random weights: a "
-                                         "recipe of the package (cmu25-repairer, cmu25-mlp, cmu25-refiner, cmu25-tcd) "
-                                         "or a recipe JSON file."),
+                                         "recipe of the package (`posefix train --list` names them) or a recipe JSON "
+                                         "file."),
     out: Optional[Path] = typer.Option(None, help="Run folder of the recipe: one folder a stage, final/ with the model "
                                        "and its provenance.json."),
     resume: bool = typer.Option(False, "--resume", help="Continue a recipe run in OUT: finished stages are kept, the one "
@@ -704,7 +704,9 @@ def train_callback(
     set_: Optional[list[str]] = typer.Option(None, "--set", help="Override a stage setting, STAGE.FIELD=VALUE or "
                                              "*.FIELD=VALUE (every stage with that field); recorded in the provenance, "
                                              "so the result no longer claims to be the recipe's. Repeat the option."),
-    data: Optional[Path] = typer.Option(None, help="CMU-Mocap folder with train/ (default ../shared/data/cmu_mocap)."),
+    data: Optional[Path] = typer.Option(None, help="The recipe's data set: a CMU-Mocap folder with train/ (default "
+                                        "../shared/data/cmu_mocap) or, for the h36m recipes, a Human3.6M exp-map folder "
+                                        "with S1/ ... S11/ (default $POSEFIX_H36M or ./data/h36m)."),
     threads: Optional[int] = typer.Option(None, min=1, help="Torch threads for every stage."),
     device: Optional[str] = typer.Option(None, help="cpu or cuda, for the stages that train."),
     list_: bool = typer.Option(False, "--list", help="List the package's recipes and exit."),
