@@ -32,6 +32,7 @@ QUICK = {
                         "sampler.windows=4", "sampler.samplers=[[1,1]]", "uncertainty.min_count=5", "uncertainty.stride=25",
                         'uncertainty.patterns=["random-joints-0.4"]'],
     "h36m22-mlp": ["forecaster.iterations=3", "forecaster.width=32", "forecaster.depth=1"],
+    "h36m22-tcd": ["tcd.short_iterations=2", "tcd.long_iterations=2", "tcd.stride=25", "tcd.phases=[0.0]"],
 }
 LOADERS = {"repairer": Repairer, "refiner": Refiner, "tcd": TCD, "forecaster": MLPForecaster}
 

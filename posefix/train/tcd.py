@@ -24,6 +24,7 @@ class TrainTCDConfig(BaseModel):
     out: str = "runs/tcd"
     short: str | None = Field(None, description="an already trained short-term block (folder); trained first when absent")
     long: str | None = Field(None, description="an already trained long-term block (folder); trained when absent")
+    skeleton: str = Field("cmu25", description="the skeleton both blocks are trained for; it picks the data set")
     init: str = Field("cmu25-repairer", description="the Repairer both blocks start from")
     short_iterations: PositiveInt = 3000
     long_iterations: PositiveInt = 3000
@@ -39,20 +40,20 @@ class TrainTCDConfig(BaseModel):
 def train_tcd(config: TrainTCDConfig, *, resume: bool = False, progress: bool = True) -> Path:
     out = Path(config.out)
     short_path = Path(config.short) if config.short else train_repairer(TrainConfig(
-        data=config.data, out=str(out / "short"), window=50 + SHORT_FRAMES, future_frames=SHORT_FRAMES,
+        data=config.data, skeleton=config.skeleton, out=str(out / "short"), window=50 + SHORT_FRAMES, future_frames=SHORT_FRAMES,
         future_decay=SHORT_DECAY, init=config.init,
         iterations=config.short_iterations, lr=config.lr, batch_size=config.batch_size, stride=config.stride,
         phases=config.phases, seed=config.seed, device=config.device, threads=config.threads,
     ), resume=resume, progress=progress)
     long_path = Path(config.long) if config.long else train_refiner(TrainRefinerConfig(
-        data=config.data, out=str(out / "long"), forecasts=["short-term"], init=config.init, strengths=[],
+        data=config.data, skeleton=config.skeleton, out=str(out / "long"), forecasts=["short-term"], init=config.init, strengths=[],
         iterations=config.long_iterations, lr=config.lr, batch_size=config.batch_size, stride=config.stride,
         phases=config.phases, seed=config.seed, device=config.device, threads=config.threads,
     ), resume=resume, progress=progress)
     short, long = Repairer.from_pretrained(short_path), Refiner.from_pretrained(long_path)
     if short.config.future_frames != SHORT_FRAMES:
         raise ValueError(f"{short_path} was not trained as a short-term block (future_frames {short.config.future_frames})")
-    model = TCD(TCDConfig(short_frames=SHORT_FRAMES, short=short.config, long=long.config, training={
+    model = TCD(TCDConfig(skeleton=config.skeleton, short_frames=SHORT_FRAMES, short=short.config, long=long.config, training={
         "short": short.config.training, "long": long.config.training,
         "wall_time_s": round(short.config.training.get("wall_time_s", 0) + long.config.training.get("wall_time_s", 0), 1),
     }), network=None)
