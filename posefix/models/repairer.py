@@ -441,8 +441,8 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         sequence with exact observations at the model's rate (posefix.models.end_correction).
         A model trained in the pelvis frame (Human3.6M's) repairs each frame turned into it and returns it turned
         back (posefix.body_frame), so poses from any camera are repaired alike; ``body_frame=False`` skips that
-        (default: the model's ``body_frame``). With ``denoise`` (or a confidence below 1) the repair is smoothed in
-        time before the rigid projection (``SMOOTHING_STEP``; the model's ``temporal_smoothing``).
+        (default: the model's ``body_frame``). With ``denoise`` (or a confidence below 1) the network's repair is
+        smoothed in time before observations are blended in (``SMOOTHING_STEP``; the model's ``temporal_smoothing``).
         """
         self.check_options(unknown)
         if skeleton is not None and skeleton != self.skeleton:
@@ -497,6 +497,14 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
             conf = None if conf is None else trust
         draws = self._repair_sequences(values, known, trust, noisy, fps, steps, samples, generator)  # (S, B, T, J, 3)
         repaired = draws.mean(axis=0)
+        if self.temporal_smoothing and denoised.any():
+            # The network's repair is smoothed before observations are blended in by their confidence.
+            window = 2 * max(1, round(SMOOTHING_HALF_SECONDS * fps)) + 1
+            everything = np.ones(repaired[denoised].shape[:-1], bool)
+            smoothed = SavitzkyGolay(window, SMOOTHING_ORDER).repair_batch(repaired[denoised], everything, denoise=True)
+            shift = smoothed.positions - repaired[denoised]
+            repaired[denoised] += shift
+            draws[:, denoised] += shift[None]  # every sample moves with the mean: the spread is unchanged
         keep = np.ones_like(known, dtype=np.float32) if conf is None else conf
         if denoise:
             keep = np.zeros_like(keep)
@@ -506,13 +514,6 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         # In place from here on: the samples are the one array that grows with the length.
         draws *= 1 - keep
         draws += keep * clean_values
-        if self.temporal_smoothing and denoised.any():
-            window = 2 * max(1, round(SMOOTHING_HALF_SECONDS * fps)) + 1
-            everything = np.ones(repaired[denoised].shape[:-1], bool)
-            smoothed = SavitzkyGolay(window, SMOOTHING_ORDER).repair_batch(repaired[denoised], everything, denoise=True)
-            shift = (1 - keep[denoised]) * (smoothed.positions - repaired[denoised])
-            repaired[denoised] += shift
-            draws[:, denoised] += shift[None]  # every sample moves with the mean: the spread is unchanged
         if keep_lengths and self.config.rigid is not None and self.runs("rigid-projection"):
             lengths = np.where(stretched[:, None], self.config.rigid.reference_lengths, lengths)
             exact = exact & ~stretched[:, None, None]
