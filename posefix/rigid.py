@@ -114,15 +114,24 @@ def measured_lengths(rigid: RigidLengths, positions: np.ndarray, exact: np.ndarr
     a, b = rigid.pair_index.T
     distance = np.linalg.norm(np.nan_to_num(positions[..., b, :] - positions[..., a, :]), axis=-1)  # (B, T, K)
     seen = np.where(exact[..., a] & exact[..., b], distance, np.nan)
-    joints, centres, radii = rigid.spheres
-    off_sphere = np.abs(np.linalg.norm(np.nan_to_num(positions[..., joints, :]) - centres, axis=-1) - radii)  # (B, T, S)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # pairs never seen: all-NaN columns
         median = np.nanmedian(seen, axis=1)
         spread = np.nanmedian(np.nanstd(seen, axis=1), axis=1)
-        sphere_error = np.nanmedian(np.where(exact[..., joints], off_sphere, np.nan), axis=1)
     lengths = np.where(np.isnan(median), rigid.reference_lengths, median)
-    return lengths, spread, ~(sphere_error > tolerance_mm)
+    return lengths, spread, spheres_hold(rigid, positions, exact, tolerance_mm)
+
+
+def spheres_hold(rigid: RigidLengths, positions: np.ndarray, exact: np.ndarray, tolerance_mm: float = 5.0) -> np.ndarray:
+    """(B, S) whether each fixed-point sphere holds for the input: its exactly seen joints lie on it within
+    ``tolerance_mm`` (the spheres are fixed in the training data's frame, so this depends on the frame, unlike the
+    lengths)."""
+    joints, centres, radii = rigid.spheres
+    off_sphere = np.abs(np.linalg.norm(np.nan_to_num(positions[..., joints, :]) - centres, axis=-1) - radii)  # (B, T, S)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # spheres never seen: all-NaN columns
+        sphere_error = np.nanmedian(np.where(exact[..., joints], off_sphere, np.nan), axis=1)
+    return ~(sphere_error > tolerance_mm)
 
 
 def enforce_rigid_lengths(positions: np.ndarray, movable: np.ndarray, rigid: RigidLengths, *, lengths: np.ndarray | None = None,

@@ -28,7 +28,7 @@ from posefix.models.base import PretrainedModel
 from posefix.models.calibration import UncertaintyCalibration, noise_level
 from posefix.models.conditional import ConditionalDenoiser, DiffusionModelConfig
 from posefix.models.end_correction import EndCorrection, EndCorrectionConfig
-from posefix.rigid import RigidLengths, enforce_rigid_lengths, guess_on_rigid_lengths, measured_lengths
+from posefix.rigid import RigidLengths, enforce_rigid_lengths, guess_on_rigid_lengths, measured_lengths, spheres_hold
 from posefix.skeletons import LIMBS
 from posefix.smoothing import SavitzkyGolay
 from posefix.stages import RepairResult, RepairStage
@@ -484,7 +484,7 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         if rotations is not None:
             values = to_pelvis_frame(values, rotations)
             if self.config.rigid is not None:  # the fixed-point spheres lie in the pelvis frame
-                spheres = measured_lengths(self.config.rigid, values, exact, RIGID_TOLERANCE_MM)[2]
+                spheres = spheres_hold(self.config.rigid, values, exact, RIGID_TOLERANCE_MM)
         known = observed
         phases = self.rate_phases(fps) if self.upsampling(fps) == 1 else 1
         if phases > 1:
