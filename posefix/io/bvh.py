@@ -162,7 +162,7 @@ def cmu_positions(motion: BvhMotion, mm_per_unit: float) -> tuple[np.ndarray, np
     root = motion.positions[:, 0]
     turned_back = motion.root_rotations.inv()
     relative = motion.positions - root[:, None]
-    canonical = np.stack([turned_back.apply(relative[:, j]) for j in range(relative.shape[1])], axis=1)
+    canonical = _turn(turned_back, relative)
     return (canonical * mm_per_unit).astype(np.float32), (root * mm_per_unit).astype(np.float32)
 
 
@@ -186,7 +186,7 @@ def write_bvh(path: str | os.PathLike, positions: np.ndarray, skeleton: str, fps
         names, parents = ["root"] + names, [-1] + [p + 1 for p in parents]
         positions = np.concatenate([np.zeros_like(positions[:, :1]), positions], axis=1)
     if root_rotation is not None:
-        positions = np.stack([root_rotation.apply(positions[:, j]) for j in range(positions.shape[1])], axis=1)
+        positions = _turn(root_rotation, positions)
     if root_mm is not None:
         positions = positions + np.asarray(root_mm, np.float64)[:, None]
     children = [[c for c, p in enumerate(parents) if p == j] for j in range(len(names))]
@@ -224,6 +224,11 @@ def write_bvh(path: str | os.PathLike, positions: np.ndarray, skeleton: str, fps
             joints[parents[j]].Children.append(joint)
     container = bvhio.BvhContainer(joints[0], len(positions), 1.0 / fps)
     return atomic_write(path, lambda tmp: bvhio.writeBvh(tmp, container, percision=4))
+
+
+def _turn(rotations: Rotation, positions: np.ndarray) -> np.ndarray:
+    """(T,) rotations applied to every joint of (T, J, 3) positions, frame by frame."""
+    return np.einsum("tij,tkj->tki", rotations.as_matrix(), positions)
 
 
 def _direction(vector: np.ndarray) -> np.ndarray:
