@@ -83,6 +83,21 @@ def training_section(folder: Path, config: dict) -> str:
 """
 
 
+def _licence_section(skeleton: str) -> str:
+    from posefix.io.dataset import dataset_of
+
+    dataset = dataset_of(skeleton)
+    return f"""
+## Data licence
+
+Trained on {dataset.title}. {dataset.licence}. The weights are shipped for research use under the data's terms.
+"""
+
+
+def _limits_section(limits: tuple[str, ...]) -> str:
+    return "\n## Known limits\n\n" + "\n".join(f"- {limit}" for limit in limits) + "\n" if limits else ""
+
+
 def write_repairer_card(folder: Path, repair: list[dict], speed: list[dict] | None = None, mirrored: list[dict] | None = None,
                         limits: tuple[str, ...] = (), ablation_run: list[dict] | None = None) -> Path:
     """CARD.md of a Repairer folder from its config, its provenance and the benchmark's records. ``ablation_run``: the
@@ -158,7 +173,7 @@ last {ends['context']} frames (every joint, relative to the last frame), fitted 
 frame rates keep their repair. In-sample, the last-frame error of the missing joints went
 {error.get('before', float('nan')):.2f} -> {error.get('after', float('nan')):.2f} mm.
 """
-    limits = "\n## Known limits\n\n" + "\n".join(f"- {limit}" for limit in limits) + "\n" if limits else ""
+    limits = _limits_section(limits)
     speed_text = f"""## Steps versus error versus time (`posefix bench --task speed`)
 
 2 CPU threads. r-ADE at random-joints-0.4 on all P1 test windows; the reference row is the seed
@@ -231,14 +246,7 @@ rank correlation with the error:
             denoise_text += f"\n{title}, noisy patterns, beside the smoothing baselines:\n\n{markdown_table(chosen, 'method', 'corruption')}\n"
     protocol = rade[0].get("protocol", "cmu25@25fps")
     windows_text = "P1 test windows" if protocol == "cmu25@25fps" else f"{protocol} test windows"
-    from posefix.io.dataset import dataset_of
-
-    dataset = dataset_of(config["skeleton"])
-    licence_text = f"""
-## Data licence
-
-Trained on {dataset.title}. {dataset.licence}. The weights are shipped for research use under the data's terms.
-"""
+    licence_text = _licence_section(config["skeleton"])
     name = json.loads((folder / PROVENANCE).read_text())["recipe"]
     card = f"""# {name}
 
@@ -265,5 +273,59 @@ Error (mm) on observed but noisy joints, before (input) and after repair:
 {denoise_text}
 {speed_text}
 {uncertainty_text}{sampler_text}{ablation_text}{ends_text}{mirrored_text}{limits}{licence_text}"""
+    atomic_write(folder / "CARD.md", lambda tmp: Path(tmp).write_text(card))
+    return folder / "CARD.md"
+
+
+def write_forecaster_card(folder: Path, forecast: list[dict], limits: tuple[str, ...] = (), name: str = "mlp") -> Path:
+    """CARD.md of a forecaster folder from its config, its provenance and the records of `posefix bench --task
+    forecast` (``name``: the forecaster's name in those rows)."""
+    config = json.loads((folder / "config.json").read_text())
+    scored = [r for r in forecast if r["task"] == "forecast" and r["kind"] != "timing" and r["metric"].endswith(" ms")]
+    if not any(r["method"] == name and r["corruption"] == "clean" for r in scored):
+        raise ValueError(f"the forecast records have no clean-input rows of {name!r}; run `posefix bench --task forecast` "
+                         "with this model shipped")
+    clean = [r for r in scored if r["corruption"] == "clean" and "refiner" not in r["method"]]
+    deterministic = [r for r in clean if r["kind"] in ("deployable", "published")]
+    oracle = [r for r in clean if r["kind"].startswith("oracle")]
+    at_1s = {r["method"]: r["value"] for r in clean if r["metric"] == "1000 ms"}
+    baselines = ", ".join(f"{m} {at_1s[m]:.1f}" for m in ("zero-velocity", "constant-velocity") if m in at_1s)
+    published = [m for m in dict.fromkeys(r["method"] for r in clean if r["kind"] == "published") if m in at_1s]
+    best_published = min(published, key=at_1s.get) if published else None
+    headline = (f"> MPJPE {at_1s[name]:.1f} mm at 1000 ms on clean input ({baselines}"
+                + (f"; published: {best_published} {at_1s[best_published]:.1f}" if best_published else "") + ")")
+    own = [r for r in scored if r["corruption"] != "clean" and r["kind"] == "deployable"
+           and (r["method"] == name or r["method"].endswith(f" + {name}") or r["method"].endswith(f" + {name} + refiner"))]
+    sections = [f"Input: {condition}\n\n{markdown_table([r for r in own if r['corruption'] == condition], 'method', 'metric')}"
+                for condition in dict.fromkeys(r["corruption"] for r in own)]
+    pipeline_text = ("""
+## Behind a repair stage (the `{name}` rows of the same run)
+
+Raw rows give the model the corrupted observation with missing joints at 0 (what a model that cannot read
+NaN gets); the other rows repair the observation first; `+ refiner` rows refine the forecast as well.
+
+""".format(name=name) + "\n\n".join(sections) + "\n") if sections else ""
+    oracle_text = (f"\nStochastic methods' oracle best-of-N rows (the best sample per window, chosen with the ground truth; "
+                   f"not usable at run time):\n\n{markdown_table(oracle, 'method', 'metric')}\n" if oracle else "")
+    protocol = scored[0].get("protocol", "cmu25@25fps")
+    windows = next(r["n_windows"] for r in scored if r["method"] == name)
+    card = f"""# {json.loads((folder / PROVENANCE).read_text())["recipe"]}
+
+{headline}
+
+A small forecaster for the `{config['skeleton']}` skeleton at {config['fps']:g} fps: the last {config['observed']} frames,
+relative to the last one, go to the DCT domain; {config['depth']} residual blocks mix along coefficients and joint
+features (width {config['width']}); a linear head gives {config['future']} future frames as offsets from the last pose
+(longer horizons are autoregressive). It was trained on clean windows only, so it stands in for a typical frozen
+forecaster.
+
+{training_section(folder, config)}
+## Forecasting on clean input (`posefix bench --protocol {protocol} --task forecast`, {windows} test windows)
+
+MPJPE (mm) per horizon. Published rows are the papers' own numbers, averaged over the same actions; the other
+rows ran in the same command.
+
+{markdown_table(deterministic, 'method', 'metric')}
+{oracle_text}{pipeline_text}{_limits_section(limits)}{_licence_section(config['skeleton'])}"""
     atomic_write(folder / "CARD.md", lambda tmp: Path(tmp).write_text(card))
     return folder / "CARD.md"

@@ -929,8 +929,11 @@ def train_forecaster_command(
 
 @app.command()
 def card(
-    folder: Path = typer.Argument(..., help="A Repairer folder made by a recipe (with provenance.json)."),
-    repair: Path = typer.Option(..., help="Records of `posefix bench --task repair --json FILE` for this model."),
+    folder: Path = typer.Argument(..., help="A Repairer or forecaster folder made by a recipe (with provenance.json)."),
+    repair: Optional[Path] = typer.Option(None, help="Records of `posefix bench --task repair --json FILE` for this "
+                                          "model (a Repairer's card needs them)."),
+    forecast: Optional[Path] = typer.Option(None, help="Records of `posefix bench --task forecast --json FILE` run with "
+                                            "this model shipped (a forecaster's card needs them)."),
     speed: Optional[Path] = typer.Option(None, help="Records of `posefix bench --task speed --json FILE`."),
     mirrored: Optional[Path] = typer.Option(None, help="Records of the repair benchmark on leg-arm-mirrored and "
                                             "structured-leg-mirrored."),
@@ -938,22 +941,37 @@ def card(
     ablation: Optional[Path] = typer.Option(None, help="Records of a separate `posefix bench --task repair --ablate` run "
                                             "(e.g. --quick); default: the ablation rows of --repair, if any."),
 ):
-    """Write a Repairer's CARD.md from its config, its provenance and the benchmark's JSON records."""
-    from posefix.cards import write_repairer_card
+    """Write a model's CARD.md from its config, its provenance and the benchmark's JSON records."""
+    from posefix.cards import write_forecaster_card, write_repairer_card
+    from posefix.hub import CONFIG
     from posefix.train.recipe import PROVENANCE
 
-    if not (folder / PROVENANCE).is_file():
-        raise PosefixInputError(f"{folder}: no {PROVENANCE}; cards are written for models made by "
+    if not (folder / PROVENANCE).is_file() or not (folder / CONFIG).is_file():
+        raise PosefixInputError(f"{folder}: no {PROVENANCE} or {CONFIG}; cards are written for models made by "
                                 "`posefix train --recipe` (its final/ folder)")
+    kind = json.loads((folder / CONFIG).read_text()).get("kind")
+    needed = {"repairer": ("--repair", repair), "forecaster": ("--forecast", forecast)}
+    if kind not in needed:
+        raise PosefixInputError(f"{folder}: cards are written for Repairers and forecasters, this is a {kind}")
+    option, given = needed[kind]
+    if given is None:
+        raise PosefixInputError(f"a {kind}'s card is written from benchmark records: pass {option} FILE")
     records = {}
-    for name, path in (("repair", repair), ("speed", speed), ("mirrored", mirrored), ("ablation", ablation)):
+    for name, path in (("repair", repair), ("forecast", forecast), ("speed", speed), ("mirrored", mirrored),
+                       ("ablation", ablation)):
         if path is not None:
             try:
                 records[name] = json.loads(path.read_text())
-            except json.JSONDecodeError as exc:
+            except (OSError, json.JSONDecodeError) as exc:
                 raise PosefixInputError(f"{path}: not the JSON `posefix bench --json` writes ({exc})") from None
-    written = write_repairer_card(folder, records["repair"], records.get("speed"), records.get("mirrored"),
-                                  tuple(limit or ()), records.get("ablation"))
+    if kind == "forecaster":
+        try:
+            written = write_forecaster_card(folder, records["forecast"], tuple(limit or ()))
+        except ValueError as exc:
+            raise PosefixInputError(f"{forecast}: {exc}") from None
+    else:
+        written = write_repairer_card(folder, records["repair"], records.get("speed"), records.get("mirrored"),
+                                      tuple(limit or ()), records.get("ablation"))
     console.print(f"wrote {written}")
 
 

@@ -101,6 +101,18 @@ def find_rigid_lengths(windows: np.ndarray, tolerance_mm: float = 1.0) -> RigidL
     return RigidLengths(pairs=pairs, lengths_mm=lengths, sphere_joints=joints, sphere_centres_mm=centres, sphere_radii_mm=radii)
 
 
+def _nanmedian(values: np.ndarray, axis: int) -> np.ndarray:
+    """np.nanmedian (NaN where a slice has no value): sorting puts the NaNs last, so the median of each slice is read
+    off its count of values. numpy's own takes most of a live repair's time on windows this small."""
+    ordered = np.moveaxis(np.sort(values, axis=axis), axis, -1)
+    if ordered.shape[-1] == 0:
+        return np.full(ordered.shape[:-1], np.nan, values.dtype)
+    count = (~np.isnan(ordered)).sum(axis=-1, keepdims=True)
+    low = np.take_along_axis(ordered, np.maximum(count - 1, 0) // 2, axis=-1)
+    high = np.take_along_axis(ordered, count // 2 - (count == 0), axis=-1)
+    return np.where(count > 0, (low + high) / 2, np.nan)[..., 0]
+
+
 def measured_lengths(rigid: RigidLengths, positions: np.ndarray, exact: np.ndarray,
                      tolerance_mm: float = 5.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """What an input says about its lengths (positions (B, T, J, 3) mm, exact (B, T, J)).
@@ -116,8 +128,8 @@ def measured_lengths(rigid: RigidLengths, positions: np.ndarray, exact: np.ndarr
     seen = np.where(exact[..., a] & exact[..., b], distance, np.nan)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # pairs never seen: all-NaN columns
-        median = np.nanmedian(seen, axis=1)
-        spread = np.nanmedian(np.nanstd(seen, axis=1), axis=1)
+        median = _nanmedian(seen, axis=1)
+        spread = _nanmedian(np.nanstd(seen, axis=1), axis=1)
     lengths = np.where(np.isnan(median), rigid.reference_lengths, median)
     return lengths, spread, spheres_hold(rigid, positions, exact, tolerance_mm)
 
@@ -130,7 +142,7 @@ def spheres_hold(rigid: RigidLengths, positions: np.ndarray, exact: np.ndarray, 
     off_sphere = np.abs(np.linalg.norm(np.nan_to_num(positions[..., joints, :]) - centres, axis=-1) - radii)  # (B, T, S)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # spheres never seen: all-NaN columns
-        sphere_error = np.nanmedian(np.where(exact[..., joints], off_sphere, np.nan), axis=1)
+        sphere_error = _nanmedian(np.where(exact[..., joints], off_sphere, np.nan), axis=1)
     return ~(sphere_error > tolerance_mm)
 
 
@@ -144,34 +156,45 @@ def enforce_rigid_lengths(positions: np.ndarray, movable: np.ndarray, rigid: Rig
     as observed do not drag their neighbours); spheres (B, S): which fixed-point spheres hold
     (default: all). A pair with no movable end is left alone.
     """
-    x = positions.astype(np.float32, copy=True)
+    b, t, j, _ = positions.shape
+    # Joint-major (J, 3, B*T): a group's joints are whole rows, so each step is a few array operations whatever B is.
+    x = np.ascontiguousarray(positions.astype(np.float32).transpose(2, 3, 0, 1).reshape(j, 3, b * t))
+
+    def joint_major(values: np.ndarray) -> np.ndarray:  # (B, T, J) -> (J, 1, B*T)
+        return np.broadcast_to(values, (b, t, j)).transpose(2, 0, 1).reshape(j, 1, b * t)
+
+    def per_frame(values: np.ndarray) -> np.ndarray:  # (B, N) -> (N, 1, B*T)
+        return np.repeat(values.T, t, axis=1)[:, None, :]
+
     weight = np.asarray(movable, np.float32)
-    usable = np.ones(weight.shape, bool) if anchors is None else (weight > 0) | anchors
+    usable = joint_major(np.ones(weight.shape, bool) if anchors is None else (weight > 0) | anchors)
+    weight = joint_major(weight)
     pairs = rigid.pair_index
-    target = np.broadcast_to(rigid.reference_lengths if lengths is None else lengths.astype(np.float32), (len(x), len(pairs)))
+    target = per_frame(np.broadcast_to(rigid.reference_lengths if lengths is None else lengths.astype(np.float32),
+                                       (b, len(pairs))))
     groups = []
     for group in rigid.colours:
-        a, b = pairs[group].T
-        wa, wb = weight[..., a, None], weight[..., b, None]
+        first, second = pairs[group].T
+        wa, wb = weight[first], weight[second]
         total = wa + wb
-        on = (total > 0) & usable[..., a, None] & usable[..., b, None]
+        on = (total > 0) & usable[first] & usable[second]
         share_a = np.where(on, wa / np.maximum(total, 1e-12), 0.0).astype(np.float32)
         share_b = np.where(on, wb / np.maximum(total, 1e-12), 0.0).astype(np.float32)
-        groups.append((a, b, share_a, share_b, target[:, None, group, None]))
+        groups.append((first, second, share_a, share_b, target[group]))
     joints, centres, radii = rigid.spheres
-    radii = radii[:, None]
-    held = np.ones((len(x), len(joints)), bool) if spheres is None else spheres
-    sphere_share = (weight[..., joints] * held[:, None, :])[..., None]  # (B, T, S, 1)
+    centres, radii = centres[:, :, None], radii[:, None, None]
+    held = np.ones((b, len(joints)), bool) if spheres is None else spheres
+    sphere_share = weight[joints] * per_frame(held)
     for _ in range(iterations):
         if len(joints):
-            d = x[..., joints, :] - centres
-            x[..., joints, :] -= sphere_share * d * (1.0 - radii / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9))
-        for a, b, share_a, share_b, length in groups:
-            d = x[..., b, :] - x[..., a, :]
-            stretch = d * (1.0 - length / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9))
-            x[..., a, :] += share_a * stretch
-            x[..., b, :] -= share_b * stretch
-    return x.astype(positions.dtype)
+            d = x[joints] - centres
+            x[joints] -= sphere_share * d * (1.0 - radii / np.maximum(np.sqrt((d * d).sum(axis=1, keepdims=True)), 1e-9))
+        for first, second, share_a, share_b, length in groups:
+            d = x[second] - x[first]
+            d *= 1.0 - length / np.maximum(np.sqrt((d * d).sum(axis=1, keepdims=True)), 1e-9)
+            x[first] += share_a * d
+            x[second] -= share_b * d
+    return x.reshape(j, 3, b, t).transpose(2, 3, 0, 1).astype(positions.dtype)
 
 
 def guess_on_rigid_lengths(guess: np.ndarray, values: np.ndarray, seen: np.ndarray, rigid: RigidLengths,

@@ -193,3 +193,33 @@ def test_card_is_written_from_provenance_and_records(few_files, tmp_path):
     bare.mkdir()
     result = CliRunner().invoke(app, ["card", str(bare), "--repair", str(tmp_path / "repair.json")])
     assert result.exit_code != 0 and "no provenance.json" in str(result.exception) + result.output
+
+
+def test_forecaster_card_is_written_from_provenance_and_forecast_records(few_h36m, tmp_path):
+    final = run_recipe("h36m22-mlp", tmp_path / "run", overrides=QUICK["h36m22-mlp"], data=str(few_h36m), threads=1,
+                       progress=False, log=lambda line: None)
+
+    def record(method, value, corruption="clean", kind="deployable", ms=1000):
+        return {"method": method, "corruption": corruption, "metric": f"{ms} ms", "value": value, "n_windows": 2816,
+                "seconds": 1.0, "task": "forecast", "protocol": "h36m22@25fps", "kind": kind}
+
+    records = [record("mlp", 11.0, ms=80), record("zero-velocity", 153.2), record("constant-velocity", 190.0),
+               record("mlp", 112.5), record("PGBIG (published)", 107.4, kind="published"),
+               record("tcd oracle best-of-5", 99.0, kind="oracle best-of-5"),
+               record("repairer + mlp", 113.0, "leg-arm"), record("repairer + zero-velocity", 153.9, "leg-arm"),
+               {**record("mlp", 2.0), "metric": "predictor ms/window", "kind": "timing"}]
+    (tmp_path / "forecast.json").write_text(json.dumps(records))
+    missing = CliRunner().invoke(app, ["card", str(final), "--repair", str(tmp_path / "forecast.json")])
+    assert missing.exit_code != 0 and "pass --forecast" in str(missing.exception) + missing.output
+    result = CliRunner().invoke(app, ["card", str(final), "--forecast", str(tmp_path / "forecast.json"),
+                                      "--limit", "Trained on clean windows only."])
+    assert result.exit_code == 0, result.output
+    card = (final / "CARD.md").read_text()
+    assert card.startswith("# h36m22-mlp\n\n> MPJPE 112.5 mm at 1000 ms on clean input (zero-velocity 153.2, "
+                           "constant-velocity 190.0; published: PGBIG (published) 107.4)")
+    assert "| mlp | 11.0 | 112.5 |" in card and "| zero-velocity | - | 153.2 |" in card
+    assert "| PGBIG (published) | - | 107.4 |" in card
+    assert "| tcd oracle best-of-5 | 99.0 |" in card and "| repairer + mlp | 113.0 |" in card
+    assert "repairer + zero-velocity" not in card and "ms/window" not in card
+    assert "posefix train --recipe h36m22-mlp" in card and "- Trained on clean windows only." in card
+    assert "## Data licence" in card and "Human3.6M" in card

@@ -1,7 +1,11 @@
 """Rigid lengths: found in data, measured on an input, enforced on repaired joints only."""
 
+import warnings
+
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from posefix.rigid import RigidLengths, enforce_rigid_lengths, find_rigid_lengths, guess_on_rigid_lengths, measured_lengths
 
@@ -86,3 +90,25 @@ def test_a_guess_of_a_missing_joint_goes_onto_the_bone_the_input_shows_unless_th
     assert out[0, 1, 1] == pytest.approx([0, 120, 0], abs=1e-3)  # the subject's own length, not the training one
     np.testing.assert_array_equal(out[0, 0], guess[0, 0])  # seen joints do not move
     np.testing.assert_array_equal(guess_on_rigid_lengths(guess, values, seen, rigid, leave=np.array([True])), guess)
+
+
+@settings(max_examples=60, deadline=None)
+@given(frames=st.integers(1, 12), seed=st.integers(0, 2**16), seen_rate=st.floats(0.0, 1.0))
+def test_measured_lengths_are_the_medians_over_the_exactly_seen_frames(frames, seed, seen_rate):
+    rng = np.random.default_rng(seed)
+    rigid = RigidLengths(pairs=[(0, 1), (1, 2), (0, 2)], lengths_mm=[100.0, 200.0, 250.0], sphere_joints=[1],
+                         sphere_centres_mm=[(0.0, 0.0, 0.0)], sphere_radii_mm=[300.0])
+    positions = rng.normal(0, 200, (2, frames, 3, 3)).astype(np.float32)
+    exact = rng.random((2, frames, 3)) < seen_rate
+    lengths, spread, holds = measured_lengths(rigid, positions, exact)
+    a, b = rigid.pair_index.T
+    distance = np.linalg.norm(positions[..., b, :] - positions[..., a, :], axis=-1)
+    seen = np.where(exact[..., a] & exact[..., b], distance, np.nan)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        expected = np.nanmedian(seen, axis=1)
+        expected_spread = np.nanmedian(np.nanstd(seen, axis=1), axis=1)
+        off = np.nanmedian(np.where(exact[..., [1]], np.abs(np.linalg.norm(positions[..., [1], :], axis=-1) - 300.0), np.nan), axis=1)
+    np.testing.assert_allclose(lengths, np.where(np.isnan(expected), rigid.lengths_mm, expected), rtol=1e-6)
+    np.testing.assert_allclose(spread, expected_spread, rtol=1e-5, atol=1e-4)
+    assert holds.tolist() == (~(off > 5.0)).tolist()

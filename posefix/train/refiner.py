@@ -51,13 +51,13 @@ def _sources(config: TrainRefinerConfig) -> dict:
     from posefix.adapters.wrap import load_predictor
 
     if config.predictor:
-        return {config.predictor: predictor_forecast(load_predictor(config.predictor))}
+        return {config.predictor: predictor_forecast(load_predictor(config.predictor, skeleton=config.skeleton))}
     sources = {}
     for name in config.forecasts:
         if name in FAMILY:
             sources[name] = FAMILY[name]
         else:
-            sources[name] = predictor_forecast(load_predictor(name))
+            sources[name] = predictor_forecast(load_predictor(name, skeleton=config.skeleton))
     return sources
 
 
