@@ -287,7 +287,7 @@ def write_forecaster_card(folder: Path, forecast: list[dict], limits: tuple[str,
                          "with this model shipped")
     clean = [r for r in scored if r["corruption"] == "clean" and "refiner" not in r["method"]]
     deterministic = [r for r in clean if r["kind"] in ("deployable", "published")]
-    oracle = [r for r in clean if r["kind"].startswith("oracle")]
+    oracle = [r for r in clean if "oracle" in r["kind"]]
     at_1s = {r["method"]: r["value"] for r in clean if r["metric"] == "1000 ms"}
     baselines = ", ".join(f"{m} {at_1s[m]:.1f}" for m in ("zero-velocity", "constant-velocity") if m in at_1s)
     published = [m for m in dict.fromkeys(r["method"] for r in clean if r["kind"] == "published") if m in at_1s]
@@ -305,8 +305,8 @@ Raw rows give the model the corrupted observation with missing joints at 0 (what
 NaN gets); the other rows repair the observation first; `+ refiner` rows refine the forecast as well.
 
 """.format(name=name) + "\n\n".join(sections) + "\n") if sections else ""
-    oracle_text = (f"\nStochastic methods' oracle best-of-N rows (the best sample per window, chosen with the ground truth; "
-                   f"not usable at run time):\n\n{markdown_table(oracle, 'method', 'metric')}\n" if oracle else "")
+    oracle_text = (f"\nOracle best-of-N rows (the best sample per window, chosen with the ground truth; not usable at run "
+                   f"time), kept apart from the rows above:\n\n{markdown_table(oracle, 'method', 'metric')}\n" if oracle else "")
     protocol = scored[0].get("protocol", "cmu25@25fps")
     windows = next(r["n_windows"] for r in scored if r["method"] == name)
     card = f"""# {json.loads((folder / PROVENANCE).read_text())["recipe"]}

@@ -335,10 +335,14 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
     def offered_steps(self) -> list[int]:
         """The sampler step counts this model answers for: those whose every network call is at a diffusion
         step training drew (a model trained at the noisiest step only offers 1)."""
+        return [k for k in range(1, self.config.diffusion_steps + 1) if self._offers(k)]
+
+    def _offers(self, steps: int) -> bool:
         schedule = self.config.diffusion_steps
-        return [k for k in range(1, schedule + 1)
-                if min(range(schedule) if k == schedule else make_sampler(self.schedule, k).timesteps())
-                >= self.config.trained_from_step]
+        if not 1 <= steps <= schedule:
+            return False
+        called = range(schedule) if steps == schedule else make_sampler(self.schedule, steps).timesteps()
+        return min(called) >= self.config.trained_from_step
 
     def _steps_refusal(self, steps: int) -> str:
         offered = self.offered_steps()
@@ -456,7 +460,7 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         fps = self.config.fps if fps is None else check_fps(fps)
         steps = self.config.default_steps if steps is None else check_count(steps, "steps")
         samples = self.config.default_samples if samples is None else check_count(samples, "samples")
-        if steps not in self.offered_steps():
+        if not self._offers(steps):
             raise PosefixInputError(self._steps_refusal(steps))
         seed = check_seed(seed)
         single = values.ndim == 3
