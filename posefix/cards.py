@@ -9,6 +9,7 @@ recipe run that made it) and the benchmark's JSON records. Nothing in a card is 
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 from posefix.io.atomic import atomic_write
@@ -277,47 +278,92 @@ Error (mm) on observed but noisy joints, before (input) and after repair:
     return folder / "CARD.md"
 
 
-def write_forecaster_card(folder: Path, forecast: list[dict], limits: tuple[str, ...] = (), name: str = "mlp") -> Path:
-    """CARD.md of a forecaster folder from its config, its provenance and the records of `posefix bench --task
-    forecast` (``name``: the forecaster's name in those rows)."""
+PREDICTORS = ("zero-velocity", "constant-velocity", "mlp")  # the predictors of the forecast benchmark
+
+
+def _describe(config: dict) -> str:
+    """What a forecasting model is, from its config."""
+    where = f"the `{config['skeleton']}` skeleton at {config['fps']:g} fps"
+    if config["kind"] == "forecaster":
+        return (f"A small forecaster for {where}: the last {config['observed']} frames, relative to the last one, go to "
+                f"the DCT domain; {config['depth']} residual blocks mix along coefficients and joint features (width "
+                f"{config['width']}); a linear head gives {config['future']} future frames as offsets from the last pose "
+                "(longer horizons are autoregressive). It was trained on clean windows only, so it stands in for a "
+                "typical frozen forecaster.")
+    if config["kind"] == "tcd":
+        return (f"Temporal cascaded diffusion for {where}: {config['observed']} observed frames in, {config['future']} "
+                f"future frames out (longer horizons autoregressively). The short-term block (a Repairer over "
+                f"{config['observed']} + {config['short_frames']} frames, the last {config['short_frames']} always hidden) "
+                "repairs the observation and predicts the first future frames; the long-term block (a Refiner-shaped "
+                f"network over {config['observed']} + {config['future']} frames) predicts them all from the repaired "
+                "observation and the short-term samples' mean. Both saw the corruption patterns in training, so "
+                "`TCD.forecast(observed, mask)` reads occluded and noisy observations directly. Deployable forecast: "
+                f"the mean of {config['default_samples']} samples.")
+    return (f"A generic Refiner for {where}, the `post` stage of `Pipeline`: it takes the (repaired) observation and any "
+            f"predictor's {config['future']}-frame forecast, noises the forecast to strength {config['default_strength']:g} "
+            f"of the schedule and denoises it with the observation as condition (DDIM, {config['default_steps']} steps, "
+            f"mean of {config['default_samples']} samples). Trained on forecasts from a family: "
+            f"{', '.join(config['forecasts'])}.")
+
+
+def _own(method: str, kind: str) -> bool:
+    """Whether a benchmark row is one of the model's own (or the row it is compared with)."""
+    method = re.sub(r" oracle best-of-\d+$", "", method)
+    if kind == "forecaster":
+        return (method == "mlp" or method.endswith(" + mlp")) and "tcd" not in method
+    if kind == "tcd":
+        return "tcd" in method
+    base = method.removesuffix(" + refiner")
+    return base in PREDICTORS or any(base.endswith(f" + {p}") for p in PREDICTORS)
+
+
+def write_forecast_card(folder: Path, forecast: list[dict], limits: tuple[str, ...] = ()) -> Path:
+    """CARD.md of a forecaster, TCD or Refiner folder from its config, its provenance and the records of
+    `posefix bench --task forecast` run with this model shipped."""
     config = json.loads((folder / "config.json").read_text())
+    kind = config["kind"]
     scored = [r for r in forecast if r["task"] == "forecast" and r["kind"] != "timing" and r["metric"].endswith(" ms")]
-    if not any(r["method"] == name and r["corruption"] == "clean" for r in scored):
-        raise ValueError(f"the forecast records have no clean-input rows of {name!r}; run `posefix bench --task forecast` "
-                         "with this model shipped")
-    clean = [r for r in scored if r["corruption"] == "clean" and "refiner" not in r["method"]]
-    deterministic = [r for r in clean if r["kind"] in ("deployable", "published")]
+    at_1s = {r["method"]: r["value"] for r in scored if r["corruption"] == "clean" and r["metric"] == "1000 ms"}
+    needed = {"forecaster": ["mlp"], "tcd": ["tcd"], "refiner": [f"{p} + refiner" for p in PREDICTORS if p in at_1s]}[kind]
+    if not needed or any(name not in at_1s for name in needed):
+        raise ValueError(f"the forecast records have no clean-input rows of {', '.join(needed) or 'a refined predictor'}; "
+                         "run `posefix bench --task forecast` with this model shipped")
+    published = [m for m in dict.fromkeys(r["method"] for r in scored if r["kind"] == "published") if m in at_1s]
+    best = f"; published: {min(published, key=at_1s.get)} {min(at_1s[m] for m in published):.1f}" if published else ""
+    if kind == "refiner":
+        pairs = ", ".join(f"{p} {at_1s[p]:.1f} -> {at_1s[f'{p} + refiner']:.1f}" for p in PREDICTORS if p in at_1s)
+        headline = f"> MPJPE at 1000 ms on clean input, refined: {pairs} mm"
+    else:
+        name = needed[0]
+        baselines = ", ".join(f"{m} {at_1s[m]:.1f}" for m in ("zero-velocity", "constant-velocity") if m in at_1s)
+        headline = f"> MPJPE {at_1s[name]:.1f} mm at 1000 ms on clean input ({baselines}{best})"
+    clean = [r for r in scored if r["corruption"] == "clean" and (r["kind"].startswith("published") or r["method"] in PREDICTORS
+                                                                 or _own(r["method"], kind))]
+    deterministic = [r for r in clean if "oracle" not in r["kind"]]
     oracle = [r for r in clean if "oracle" in r["kind"]]
-    at_1s = {r["method"]: r["value"] for r in clean if r["metric"] == "1000 ms"}
-    baselines = ", ".join(f"{m} {at_1s[m]:.1f}" for m in ("zero-velocity", "constant-velocity") if m in at_1s)
-    published = [m for m in dict.fromkeys(r["method"] for r in clean if r["kind"] == "published") if m in at_1s]
-    best_published = min(published, key=at_1s.get) if published else None
-    headline = (f"> MPJPE {at_1s[name]:.1f} mm at 1000 ms on clean input ({baselines}"
-                + (f"; published: {best_published} {at_1s[best_published]:.1f}" if best_published else "") + ")")
-    own = [r for r in scored if r["corruption"] != "clean" and r["kind"] == "deployable"
-           and (r["method"] == name or r["method"].endswith(f" + {name}") or r["method"].endswith(f" + {name} + refiner"))]
+    own = [r for r in scored if r["corruption"] != "clean" and "oracle" not in r["kind"] and _own(r["method"], kind)]
     sections = [f"Input: {condition}\n\n{markdown_table([r for r in own if r['corruption'] == condition], 'method', 'metric')}"
                 for condition in dict.fromkeys(r["corruption"] for r in own)]
-    pipeline_text = ("""
-## Behind a repair stage (the `{name}` rows of the same run)
+    corrupted_text = ("""
+## Corrupted observations (the same run)
 
-Raw rows give the model the corrupted observation with missing joints at 0 (what a model that cannot read
-NaN gets); the other rows repair the observation first; `+ refiner` rows refine the forecast as well.
+Raw rows give a predictor the corrupted observation with missing joints at 0 (what a model that cannot read
+NaN gets; TCD reads the mask itself); `repairer + ...` rows repair it first; `+ refiner` rows refine the
+forecast as well.
 
-""".format(name=name) + "\n\n".join(sections) + "\n") if sections else ""
-    oracle_text = (f"\nOracle best-of-N rows (the best sample per window, chosen with the ground truth; not usable at run "
+""" + "\n\n".join(sections) + "\n") if sections else ""
+    oracle_text = ("\nOracle best-of-N rows (the best sample per window, chosen with the ground truth; not usable at run "
                    f"time), kept apart from the rows above:\n\n{markdown_table(oracle, 'method', 'metric')}\n" if oracle else "")
+    speed = [r for r in forecast if r["task"] == "speed"]
+    speed_text = (f"\n## Speed at batch 1 (2 threads, the same run)\n\n{markdown_table(speed, 'method', 'metric')}\n"
+                  if speed else "")
     protocol = scored[0].get("protocol", "cmu25@25fps")
-    windows = next(r["n_windows"] for r in scored if r["method"] == name)
+    windows = next(r["n_windows"] for r in scored if r["corruption"] == "clean" and r["kind"] != "published")
     card = f"""# {json.loads((folder / PROVENANCE).read_text())["recipe"]}
 
 {headline}
 
-A small forecaster for the `{config['skeleton']}` skeleton at {config['fps']:g} fps: the last {config['observed']} frames,
-relative to the last one, go to the DCT domain; {config['depth']} residual blocks mix along coefficients and joint
-features (width {config['width']}); a linear head gives {config['future']} future frames as offsets from the last pose
-(longer horizons are autoregressive). It was trained on clean windows only, so it stands in for a typical frozen
-forecaster.
+{_describe(config)}
 
 {training_section(folder, config)}
 ## Forecasting on clean input (`posefix bench --protocol {protocol} --task forecast`, {windows} test windows)
@@ -326,6 +372,6 @@ MPJPE (mm) per horizon. Published rows are the papers' own numbers, averaged ove
 rows ran in the same command.
 
 {markdown_table(deterministic, 'method', 'metric')}
-{oracle_text}{pipeline_text}{_limits_section(limits)}{_licence_section(config['skeleton'])}"""
+{oracle_text}{corrupted_text}{speed_text}{_limits_section(limits)}{_licence_section(config['skeleton'])}"""
     atomic_write(folder / "CARD.md", lambda tmp: Path(tmp).write_text(card))
     return folder / "CARD.md"

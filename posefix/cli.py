@@ -929,11 +929,12 @@ def train_forecaster_command(
 
 @app.command()
 def card(
-    folder: Path = typer.Argument(..., help="A Repairer or forecaster folder made by a recipe (with provenance.json)."),
+    folder: Path = typer.Argument(..., help="A model folder made by a recipe (with provenance.json): a Repairer, a "
+                                  "forecaster, a TCD or a Refiner."),
     repair: Optional[Path] = typer.Option(None, help="Records of `posefix bench --task repair --json FILE` for this "
                                           "model (a Repairer's card needs them)."),
     forecast: Optional[Path] = typer.Option(None, help="Records of `posefix bench --task forecast --json FILE` run with "
-                                            "this model shipped (a forecaster's card needs them)."),
+                                            "this model shipped (a forecaster's, TCD's or Refiner's card needs them)."),
     speed: Optional[Path] = typer.Option(None, help="Records of `posefix bench --task speed --json FILE`."),
     mirrored: Optional[Path] = typer.Option(None, help="Records of the repair benchmark on leg-arm-mirrored and "
                                             "structured-leg-mirrored."),
@@ -942,7 +943,7 @@ def card(
                                             "(e.g. --quick); default: the ablation rows of --repair, if any."),
 ):
     """Write a model's CARD.md from its config, its provenance and the benchmark's JSON records."""
-    from posefix.cards import write_forecaster_card, write_repairer_card
+    from posefix.cards import write_forecast_card, write_repairer_card
     from posefix.hub import CONFIG
     from posefix.train.recipe import PROVENANCE
 
@@ -950,9 +951,10 @@ def card(
         raise PosefixInputError(f"{folder}: no {PROVENANCE} or {CONFIG}; cards are written for models made by "
                                 "`posefix train --recipe` (its final/ folder)")
     kind = json.loads((folder / CONFIG).read_text()).get("kind")
-    needed = {"repairer": ("--repair", repair), "forecaster": ("--forecast", forecast)}
+    needed = {"repairer": ("--repair", repair), "forecaster": ("--forecast", forecast), "tcd": ("--forecast", forecast),
+              "refiner": ("--forecast", forecast)}
     if kind not in needed:
-        raise PosefixInputError(f"{folder}: cards are written for Repairers and forecasters, this is a {kind}")
+        raise PosefixInputError(f"{folder}: cards are written for Repairers, forecasters, TCDs and Refiners, this is a {kind}")
     option, given = needed[kind]
     if given is None:
         raise PosefixInputError(f"a {kind}'s card is written from benchmark records: pass {option} FILE")
@@ -964,9 +966,9 @@ def card(
                 records[name] = json.loads(path.read_text())
             except (OSError, json.JSONDecodeError) as exc:
                 raise PosefixInputError(f"{path}: not the JSON `posefix bench --json` writes ({exc})") from None
-    if kind == "forecaster":
+    if kind != "repairer":
         try:
-            written = write_forecaster_card(folder, records["forecast"], tuple(limit or ()))
+            written = write_forecast_card(folder, records["forecast"], tuple(limit or ()))
         except ValueError as exc:
             raise PosefixInputError(f"{forecast}: {exc}") from None
     else:

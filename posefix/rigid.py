@@ -180,7 +180,8 @@ def enforce_rigid_lengths(positions: np.ndarray, movable: np.ndarray, rigid: Rig
         on = (total > 0) & usable[first] & usable[second]
         share_a = np.where(on, wa / np.maximum(total, 1e-12), 0.0).astype(np.float32)
         share_b = np.where(on, wb / np.maximum(total, 1e-12), 0.0).astype(np.float32)
-        groups.append((first, second, share_a, share_b, target[group]))
+        # Both ends of a group's pairs in one index (no joint is in two pairs of a group): one gather, one scatter.
+        groups.append((np.concatenate([first, second]), len(group), np.concatenate([share_a, -share_b]), target[group]))
     joints, centres, radii = rigid.spheres
     centres, radii = centres[:, :, None], radii[:, None, None]
     held = np.ones((b, len(joints)), bool) if spheres is None else spheres
@@ -189,11 +190,11 @@ def enforce_rigid_lengths(positions: np.ndarray, movable: np.ndarray, rigid: Rig
         if len(joints):
             d = x[joints] - centres
             x[joints] -= sphere_share * d * (1.0 - radii / np.maximum(np.sqrt((d * d).sum(axis=1, keepdims=True)), 1e-9))
-        for first, second, share_a, share_b, length in groups:
-            d = x[second] - x[first]
+        for ends, k, shares, length in groups:
+            both = x[ends]
+            d = both[k:] - both[:k]
             d *= 1.0 - length / np.maximum(np.sqrt((d * d).sum(axis=1, keepdims=True)), 1e-9)
-            x[first] += share_a * d
-            x[second] -= share_b * d
+            x[ends] = both + shares * np.concatenate([d, d])
     return x.reshape(j, 3, b, t).transpose(2, 3, 0, 1).astype(positions.dtype)
 
 

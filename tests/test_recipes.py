@@ -205,7 +205,7 @@ def test_forecaster_card_is_written_from_provenance_and_forecast_records(few_h36
 
     records = [record("mlp", 11.0, ms=80), record("zero-velocity", 153.2), record("constant-velocity", 190.0),
                record("mlp", 112.5), record("PGBIG (published)", 107.4, kind="published"),
-               record("tcd oracle best-of-5", 99.0, kind="oracle best-of-5"),
+               record("tcd", 104.0), record("published: TCD oracle best-of-5", 100.1, kind="published oracle best-of-5"),
                record("repairer + mlp", 113.0, "leg-arm"), record("repairer + zero-velocity", 153.9, "leg-arm"),
                {**record("mlp", 2.0), "metric": "predictor ms/window", "kind": "timing"}]
     (tmp_path / "forecast.json").write_text(json.dumps(records))
@@ -219,7 +219,33 @@ def test_forecaster_card_is_written_from_provenance_and_forecast_records(few_h36
                            "constant-velocity 190.0; published: PGBIG (published) 107.4)")
     assert "| mlp | 11.0 | 112.5 |" in card and "| zero-velocity | - | 153.2 |" in card
     assert "| PGBIG (published) | - | 107.4 |" in card
-    assert "| tcd oracle best-of-5 | 99.0 |" in card and "| repairer + mlp | 113.0 |" in card
-    assert "repairer + zero-velocity" not in card and "ms/window" not in card
+    assert "| published: TCD oracle best-of-5 | 100.1 |" in card.split("Oracle best-of-N rows")[1]
+    assert "| repairer + mlp | 113.0 |" in card
+    assert "| tcd |" not in card and "repairer + zero-velocity" not in card and "ms/window" not in card
     assert "posefix train --recipe h36m22-mlp" in card and "- Trained on clean windows only." in card
     assert "## Data licence" in card and "Human3.6M" in card
+
+
+def test_refiner_card_sets_each_predictor_beside_its_refined_rows(few_files, tmp_path):
+    final = run_recipe("cmu25-refiner", tmp_path / "run", overrides=QUICK["cmu25-refiner"], data=str(few_files), threads=1,
+                       progress=False, log=lambda line: None)
+
+    def record(method, value, corruption="clean", kind="deployable", ms=1000):
+        return {"method": method, "corruption": corruption, "metric": f"{ms} ms", "value": value, "n_windows": 189,
+                "seconds": 1.0, "task": "forecast", "protocol": "cmu25@25fps", "kind": kind}
+
+    records = [record("zero-velocity", 150.0), record("zero-velocity + refiner", 120.0), record("mlp", 100.0),
+               record("mlp + refiner", 98.0), record("mlp + refiner oracle best-of-5", 80.0, kind="oracle best-of-5"),
+               record("repairer + mlp", 101.0, "leg-arm"), record("repairer + mlp + refiner", 99.0, "leg-arm"),
+               record("tcd", 110.0),
+               {"method": "refiner", "corruption": "clean", "metric": "ms/forecast @ batch 1", "value": 40.0, "n_windows": 1,
+                "seconds": 1.0, "task": "speed", "protocol": "cmu25@25fps", "kind": "timing"}]
+    (tmp_path / "forecast.json").write_text(json.dumps(records))
+    result = CliRunner().invoke(app, ["card", str(final), "--forecast", str(tmp_path / "forecast.json")])
+    assert result.exit_code == 0, result.output
+    card = (final / "CARD.md").read_text()
+    assert card.startswith("# cmu25-refiner\n\n> MPJPE at 1000 ms on clean input, refined: zero-velocity 150.0 -> 120.0, "
+                           "mlp 100.0 -> 98.0 mm")
+    assert "| mlp + refiner oracle best-of-5 | 80.0 |" in card.split("Oracle best-of-N rows")[1]
+    assert "| repairer + mlp + refiner | 99.0 |" in card and "| refiner | 40.0 |" in card and "| tcd |" not in card
+    assert "A generic Refiner for the `cmu25` skeleton" in card and "CMU Graphics Lab" in card
