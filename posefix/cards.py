@@ -308,7 +308,7 @@ def _describe(config: dict) -> str:
 
 def _own(method: str, kind: str) -> bool:
     """Whether a benchmark row is one of the model's own (or the row it is compared with)."""
-    method = re.sub(r" oracle best-of-\d+$", "", method)
+    method = re.sub(r"( oracle best-of-\d+| without horizon-blend)$", "", method)
     if kind == "forecaster":
         return (method == "mlp" or method.endswith(" + mlp")) and "tcd" not in method
     if kind == "tcd":
@@ -354,6 +354,25 @@ forecast as well.
 """ + "\n\n".join(sections) + "\n") if sections else ""
     oracle_text = ("\nOracle best-of-N rows (the best sample per window, chosen with the ground truth; not usable at run "
                    f"time), kept apart from the rows above:\n\n{markdown_table(oracle, 'method', 'metric')}\n" if oracle else "")
+    blend = config.get("horizon_blend")
+    blend_text = ""
+    if blend:
+        fitted = config.get("training", {}).get("horizon_blend", {})
+        from posefix.metrics import HORIZON_MS
+
+        shown = {t: f"{ms} ms" for ms in HORIZON_MS for t in [round(ms * config["fps"] / 1000) - 1] if 0 <= t < len(blend)}
+        rows = [{"method": "share of the correction kept", "metric": shown[t], "value": blend[t]} for t in shown]
+        rows += [{"method": f"{name}: error ratio (validation)", "metric": shown[t], "value": ratios[t]}
+                 for name, ratios in fitted.get("error_ratio_by_frame", {}).items() for t in shown]
+        blend_text = f"""
+## Horizon blend (`without horizon-blend` rows: the same Refiner keeping all of its correction)
+
+At each future frame the Refiner keeps a share of its correction: the share, of 0 to 1 in steps, whose worst
+error ratio (refined / the predictor alone) over {', '.join(fitted.get('forecasts', []))} is lowest on
+{fitted.get('fitted_on', 'validation windows')}. Shares and those ratios at the benchmark's horizons:
+
+{markdown_table(rows, 'method', 'metric', '{:.2f}')}
+"""
     speed = [r for r in forecast if r["task"] == "speed"]
     speed_text = (f"\n## Speed at batch 1 (2 threads, the same run)\n\n{markdown_table(speed, 'method', 'metric')}\n"
                   if speed else "")
@@ -372,6 +391,6 @@ MPJPE (mm) per horizon. Published rows are the papers' own numbers, averaged ove
 rows ran in the same command.
 
 {markdown_table(deterministic, 'method', 'metric')}
-{oracle_text}{corrupted_text}{speed_text}{_limits_section(limits)}{_licence_section(config['skeleton'])}"""
+{oracle_text}{blend_text}{corrupted_text}{speed_text}{_limits_section(limits)}{_licence_section(config['skeleton'])}"""
     atomic_write(folder / "CARD.md", lambda tmp: Path(tmp).write_text(card))
     return folder / "CARD.md"

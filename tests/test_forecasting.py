@@ -96,6 +96,62 @@ def test_refiner_is_the_post_stage_of_a_pipeline(tiny_refiner, windows):
     assert set(out.timings) == {"predictor", "post"}
 
 
+def test_a_horizon_blend_keeps_its_share_of_the_correction_at_each_future_frame(tiny_refiner, windows):
+    refiner = Refiner.from_pretrained(tiny_refiner)
+    obs, forecast = windows[:, :50], np.repeat(windows[:, 49:50], 25, axis=1)
+    shares = np.linspace(0.0, 1.0, 25)
+    blended = Refiner(refiner.config.model_copy(update={"horizon_blend": shares.tolist()}), refiner.network)
+    full = refiner.refine(obs, forecast, seed=3)
+    out = blended.refine(obs, forecast, seed=3)
+    expected = forecast + shares[None, :, None, None] * (full.positions - forecast)
+    np.testing.assert_allclose(out.positions, expected, atol=1e-2)
+    np.testing.assert_allclose(out.samples.mean(axis=0), out.positions, atol=1e-3)
+    np.testing.assert_allclose(out.positions[:, 0], forecast[:, 0], atol=1e-3)  # share 0: the forecast itself
+    np.testing.assert_allclose(blended.without("horizon-blend").refine(obs, forecast, seed=3).positions, full.positions, atol=1e-3)
+    with pytest.raises(ValueError, match="25 shares"):
+        type(refiner.config).model_validate({**refiner.config.model_dump(), "horizon_blend": [0.5] * 3})
+    with pytest.raises(PosefixInputError, match="unknown inference step"):
+        refiner.without("rigid-projection")
+
+
+def test_the_forecast_benchmark_shows_what_the_blend_buys(tiny_refiner, data_root):
+    from dataclasses import replace
+
+    from posefix.bench.forecast import run_forecast_bench
+    from posefix.bench.protocols import p1_windows
+
+    full = p1_windows(data_root, task="forecast", quick=True)
+    windows = replace(full, windows=full.windows[:4])
+    refiner = Refiner.from_pretrained(tiny_refiner)
+    blended = Refiner(refiner.config.model_copy(update={"horizon_blend": [0.0] * 25}), refiner.network)
+    records = run_forecast_bench(windows, {"zero-velocity": ZeroVelocity()}, {}, refiner=blended, patterns=[])
+    at_1s = {r.method: r.value for r in records if r.metric == "1000 ms" and r.kind == "deployable"}
+    assert at_1s["zero-velocity + refiner"] == pytest.approx(at_1s["zero-velocity"], abs=1e-3)  # share 0 everywhere
+    assert at_1s["zero-velocity + refiner without horizon-blend"] != pytest.approx(at_1s["zero-velocity"], abs=1e-3)
+    plain = run_forecast_bench(windows, {"zero-velocity": ZeroVelocity()}, {}, refiner=refiner, patterns=[])
+    assert not any("without" in r.method for r in plain)
+
+
+def test_the_blend_shares_are_those_whose_worst_predictor_gains_most():
+    from posefix.train.horizon_blend import choose_blend
+
+    rng = np.random.default_rng(0)
+    truth = rng.normal(0, 100, (64, 3, 4, 3))
+    # Frame 0: refining makes both predictors worse (keep the forecast); frame 2: it takes both to the truth
+    # (keep all of it); frame 1: it helps one predictor and hurts the other as much (keep some).
+    forecasts = {"a": truth + 30.0, "b": truth - 30.0}
+    refined = {name: f.copy() for name, f in forecasts.items()}
+    for name, f in forecasts.items():
+        refined[name][:, 0] = f[:, 0] + (f[:, 0] - truth[:, 0])
+        refined[name][:, 2] = truth[:, 2]
+    refined["a"][:, 1] = truth[:, 1]
+    refined["b"][:, 1] = forecasts["b"][:, 1] - 30.0
+    shares, ratios = choose_blend(forecasts, refined, truth, np.linspace(0.0, 1.0, 11))
+    assert shares[0] == 0.0 and shares[2] == 1.0 and 0.0 <= shares[1] < 0.5
+    assert ratios["a"][0] == pytest.approx(1.0) and ratios["a"][2] == pytest.approx(0.0, abs=1e-6)
+    assert max(ratios["a"][1], ratios["b"][1]) <= 1.0 + 1e-9
+
+
 @pytest.mark.parametrize("change, message", [
     (lambda o, f: (o, f[:, :, :10]), "joints"),
     (lambda o, f: (o, np.where(np.arange(25)[None, :, None, None] == 3, np.nan, f)), "NaN"),

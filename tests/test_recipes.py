@@ -32,6 +32,8 @@ QUICK = {
                         "sampler.windows=4", "sampler.samplers=[[1,1]]", "uncertainty.min_count=5", "uncertainty.stride=25",
                         'uncertainty.patterns=["random-joints-0.4"]'],
     "h36m22-mlp": ["forecaster.iterations=3", "forecaster.width=32", "forecaster.depth=1"],
+    "h36m22-refiner": ["refiner.iterations=2", "refiner.strength_windows=4", "refiner.strengths=[0.5,1.0]",
+                       "refiner.stride=25", "refiner.phases=[0.0]", "blend.stride=100"],
     "h36m22-tcd": ["tcd.short_iterations=2", "tcd.long_iterations=2", "tcd.stride=25", "tcd.phases=[0.0]"],
 }
 LOADERS = {"repairer": Repairer, "refiner": Refiner, "tcd": TCD, "forecaster": MLPForecaster}
@@ -226,26 +228,31 @@ def test_forecaster_card_is_written_from_provenance_and_forecast_records(few_h36
     assert "## Data licence" in card and "Human3.6M" in card
 
 
-def test_refiner_card_sets_each_predictor_beside_its_refined_rows(few_files, tmp_path):
-    final = run_recipe("cmu25-refiner", tmp_path / "run", overrides=QUICK["cmu25-refiner"], data=str(few_files), threads=1,
+def test_refiner_card_sets_each_predictor_beside_its_refined_rows(few_h36m, tmp_path):
+    final = run_recipe("h36m22-refiner", tmp_path / "run", overrides=QUICK["h36m22-refiner"], data=str(few_h36m), threads=1,
                        progress=False, log=lambda line: None)
 
     def record(method, value, corruption="clean", kind="deployable", ms=1000):
         return {"method": method, "corruption": corruption, "metric": f"{ms} ms", "value": value, "n_windows": 189,
-                "seconds": 1.0, "task": "forecast", "protocol": "cmu25@25fps", "kind": kind}
+                "seconds": 1.0, "task": "forecast", "protocol": "h36m22@25fps", "kind": kind}
 
     records = [record("zero-velocity", 150.0), record("zero-velocity + refiner", 120.0), record("mlp", 100.0),
                record("mlp + refiner", 98.0), record("mlp + refiner oracle best-of-5", 80.0, kind="oracle best-of-5"),
+               record("mlp + refiner without horizon-blend", 97.0),
                record("repairer + mlp", 101.0, "leg-arm"), record("repairer + mlp + refiner", 99.0, "leg-arm"),
                record("tcd", 110.0),
                {"method": "refiner", "corruption": "clean", "metric": "ms/forecast @ batch 1", "value": 40.0, "n_windows": 1,
-                "seconds": 1.0, "task": "speed", "protocol": "cmu25@25fps", "kind": "timing"}]
+                "seconds": 1.0, "task": "speed", "protocol": "h36m22@25fps", "kind": "timing"}]
     (tmp_path / "forecast.json").write_text(json.dumps(records))
     result = CliRunner().invoke(app, ["card", str(final), "--forecast", str(tmp_path / "forecast.json")])
     assert result.exit_code == 0, result.output
     card = (final / "CARD.md").read_text()
-    assert card.startswith("# cmu25-refiner\n\n> MPJPE at 1000 ms on clean input, refined: zero-velocity 150.0 -> 120.0, "
+    assert card.startswith("# h36m22-refiner\n\n> MPJPE at 1000 ms on clean input, refined: zero-velocity 150.0 -> 120.0, "
                            "mlp 100.0 -> 98.0 mm")
     assert "| mlp + refiner oracle best-of-5 | 80.0 |" in card.split("Oracle best-of-N rows")[1]
     assert "| repairer + mlp + refiner | 99.0 |" in card and "| refiner | 40.0 |" in card and "| tcd |" not in card
-    assert "A generic Refiner for the `cmu25` skeleton" in card and "CMU Graphics Lab" in card
+    assert "| mlp + refiner without horizon-blend | 97.0 |" in card
+    blend = json.loads((final / "config.json").read_text())["horizon_blend"]
+    assert len(blend) == 25 and f"| share of the correction kept | {blend[1]:.2f} |" in card  # 80 ms: the 2nd frame
+    assert "| mlp: error ratio (validation) |" in card and "windows of the Human3.6M validation split" in card
+    assert "A generic Refiner for the `h36m22` skeleton" in card and "Human3.6M" in card

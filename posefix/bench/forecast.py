@@ -20,6 +20,7 @@ from posefix.bench.published import published_rows
 from posefix.bench.records import Record
 from posefix.bench.repair import corrupt_windows
 from posefix.corrupt import PATTERNS
+from posefix.models.refiner import BLEND_STEP
 from posefix.pipeline import Pipeline
 from posefix.stages import Predictor, RepairStage
 
@@ -72,7 +73,8 @@ def run_forecast_bench(
     scorer = _Scorer(windows)
     horizon = windows.future
 
-    def predict_all(condition: str, prefix: str, observed: np.ndarray, repair_seconds: float, refine: bool) -> None:
+    def predict_all(condition: str, prefix: str, observed: np.ndarray, repair_seconds: float, refine: bool,
+                    ablate: bool = False) -> None:
         # The code users run: a Pipeline of the predictor (and the Refiner) on the repaired observation.
         post = refiner if refine else None
         for name, predictor in predictors.items():
@@ -82,13 +84,18 @@ def run_forecast_bench(
             if post is not None:
                 scorer.add(condition, f"{prefix}{name} + refiner", out.refined, {**stages, "post": out.timings["post"]},
                            out.refined_samples)
+            if post is not None and ablate and getattr(post, "blend", False):
+                # What the fitted horizon blend buys: the same Refiner keeping all of its correction.
+                plain = post.without(BLEND_STEP).refine(observed, out.forecast, fps=windows.fps, seed=seed)
+                scorer.add(condition, f"{prefix}{name} + refiner without {BLEND_STEP}", plain.positions,
+                           {**stages, "post": out.timings["post"]}, plain.samples)
 
     def run_tcd(condition: str, label: str, observed: np.ndarray, mask, repair_seconds: float) -> None:
         out, seconds = _timed(tcd.forecast, observed, mask, horizon=horizon, seed=seed)
         stages = {"pre": repair_seconds, "predictor": seconds} if repair_seconds else {"predictor": seconds}
         scorer.add(condition, label, out.positions, stages, out.samples)
 
-    predict_all("clean", "", windows.past, 0.0, refine=True)
+    predict_all("clean", "", windows.past, 0.0, refine=True, ablate=True)
     if windows.groups is not None:
         for label, kind, values in published_rows(windows.protocol, dict.fromkeys(windows.groups)):
             scorer.records += [Record(label, "clean", f"{ms} ms", value, seconds=0.0, kind=kind, **scorer.common)

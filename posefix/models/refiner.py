@@ -7,14 +7,16 @@ horizon. The forecast is the starting point of the reverse process: sampling
 begins at step ``strength * (T - 1)`` from the forecast noised to that level
 (a zero correction plus noise) and denoises with the observation as
 condition. ``strength=1`` is a forecast of its own that only reads the external
-one as a hint; small strengths stay close to it.
+one as a hint; small strengths stay close to it. A fitted ``horizon_blend`` then
+keeps, at each future frame, only the share of the correction that helped the
+predictors it was fitted on (posefix.train.horizon_blend).
 """
 
 from __future__ import annotations
 
 import numpy as np
 import torch
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from posefix.diffusion import NetworkConfig, build_network, make_sampler
 from posefix.errors import PosefixInputError
@@ -22,6 +24,9 @@ from posefix.models.base import PretrainedModel
 from posefix.models.conditional import ConditionalDenoiser, DiffusionModelConfig
 from posefix.stages import RefineResult, RefineStage
 from posefix.validate import check_count, check_output
+
+
+BLEND_STEP = "horizon-blend"
 
 
 class RefinerNormalisation(BaseModel):
@@ -41,6 +46,15 @@ class RefinerConfig(DiffusionModelConfig):
     default_strength: float = 0.8
     normalisation: RefinerNormalisation
     forecasts: list[str] = Field(default_factory=list, description="the forecasts it was trained to refine")
+    horizon_blend: list[float] | None = Field(None, description="per future frame, the share of the correction kept "
+                                              "(fitted on validation windows; None: all of it)")
+
+    @model_validator(mode="after")
+    def _blend_per_future_frame(self) -> RefinerConfig:
+        blend = self.horizon_blend
+        if blend is not None and (len(blend) != self.future or not all(0.0 <= w <= 1.0 for w in blend)):
+            raise ValueError(f"horizon_blend needs {self.future} shares in [0, 1], got {blend}")
+        return self
 
 
 class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner", config=RefinerConfig):
@@ -63,8 +77,15 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
         scale = np.ones(config.observed + config.future, np.float32)
         scale[config.observed:] = config.normalisation.residual_scale_by_horizon
         self._scale = torch.from_numpy(scale)[None, :, None, None]  # (1, W, 1, 1) mm
+        self.blend = config.horizon_blend is not None
 
-
+    def without(self, step: str) -> Refiner:
+        """A copy without one inference step (the same network): what the step buys."""
+        if step != BLEND_STEP:
+            raise PosefixInputError(f"unknown inference step {step!r}; the Refiner has {BLEND_STEP}")
+        copy = Refiner(self.config, self.network)
+        copy.blend = False
+        return copy
 
     # --- the conditioning window (shared with training) ---
     def window_condition(self, observed: torch.Tensor, forecast: torch.Tensor):
@@ -89,9 +110,10 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
         _, noise_level = self.schedule.signal_and_noise(torch.tensor([start]))
         x = noise_level * torch.randn(guess.shape, generator=generator)
         residual = sampler.sample(lambda x_t, t: self.predict_clean(x_t, t, guess, mask, confidence), x, generator)
-        out = guess + self._scale * residual
-        future = out[:, self.config.observed:].numpy()
-        return future.reshape((samples,) + forecast.shape)
+        correction = (self._scale * residual)[:, self.config.observed:].numpy().reshape((samples,) + forecast.shape)
+        if self.blend:
+            correction *= np.asarray(self.config.horizon_blend, np.float32)[:, None, None]
+        return forecast[None] + correction
 
     # --- public API ---
     def refine(self, observed, forecast, *, fps: float | None = None, seed: int | None = None,

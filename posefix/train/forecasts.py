@@ -95,6 +95,14 @@ FAMILY: dict[str, Forecast] = {
 GENERIC = ("zero-velocity", "constant-velocity", "damped-velocity", "perturbed-truth", "time-warped-truth", "mlp")
 
 
+def forecast_sources(names, skeleton: str) -> dict[str, Forecast]:
+    """Forecast sources by name: the family's (``FAMILY``), or a predictor (``mlp``, ``MODULE:FACTORY``) for ``skeleton``."""
+    from posefix.adapters.wrap import load_predictor
+
+    return {name: FAMILY[name] if name in FAMILY else predictor_forecast(load_predictor(name, skeleton=skeleton))
+            for name in names}
+
+
 def draw_forecasts(obs: np.ndarray, gt: np.ndarray, rng: np.random.Generator, sources: dict[str, Forecast]) -> np.ndarray:
     """One forecast per window, each from a source drawn uniformly."""
     names = list(sources)

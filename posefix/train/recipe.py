@@ -53,6 +53,7 @@ def _tasks() -> dict[str, Task]:
     from posefix.train.end_correction import FitEndCorrectionConfig, fit_repairer_end_correction
     from posefix.train.forecaster import TrainForecasterConfig
     from posefix.train.forecaster import run as train_forecaster
+    from posefix.train.horizon_blend import FitHorizonBlendConfig, fit_horizon_blend
     from posefix.train.refiner import TrainRefinerConfig, train_refiner
     from posefix.train.repairer import TrainConfig, train_repairer
     from posefix.train.sampler import ChooseSamplerConfig, choose_sampler
@@ -66,6 +67,8 @@ def _tasks() -> dict[str, Task]:
         "calibrate-uncertainty": Task(CalibrateUncertaintyConfig,
                                       lambda c, resume, progress: calibrate_uncertainty(c, progress=progress), True),
         "train-refiner": Task(TrainRefinerConfig, lambda c, resume, progress: train_refiner(c, resume=resume, progress=progress)),
+        "fit-horizon-blend": Task(FitHorizonBlendConfig, lambda c, resume, progress: fit_horizon_blend(c, progress=progress),
+                                  True),
         "train-tcd": Task(TrainTCDConfig, lambda c, resume, progress: train_tcd(c, resume=resume, progress=progress)),
         "train-forecaster": Task(TrainForecasterConfig, lambda c, resume, progress: train_forecaster(c, progress=progress)),
     }

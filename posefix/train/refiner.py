@@ -27,7 +27,7 @@ from posefix.hub import CONFIG, available
 from posefix.io.dataset import dataset_of, find_root
 from posefix.models.refiner import Refiner, RefinerConfig, RefinerNormalisation
 from posefix.models.repairer import Repairer
-from posefix.train.forecasts import FAMILY, GENERIC, draw_forecasts, predictor_forecast
+from posefix.train.forecasts import GENERIC, draw_forecasts, forecast_sources
 from posefix.train.loop import LoopConfig, distributed, fit, training_device
 from posefix.train.windows import augment, draw_corruption, training_windows
 
@@ -48,17 +48,9 @@ class TrainRefinerConfig(LoopConfig):
 
 
 def _sources(config: TrainRefinerConfig) -> dict:
-    from posefix.adapters.wrap import load_predictor
-
     if config.predictor:
-        return {config.predictor: predictor_forecast(load_predictor(config.predictor, skeleton=config.skeleton))}
-    sources = {}
-    for name in config.forecasts:
-        if name in FAMILY:
-            sources[name] = FAMILY[name]
-        else:
-            sources[name] = predictor_forecast(load_predictor(name, skeleton=config.skeleton))
-    return sources
+        return forecast_sources([config.predictor], config.skeleton)
+    return forecast_sources(config.forecasts, config.skeleton)
 
 
 def _init_kind(init: str) -> str:

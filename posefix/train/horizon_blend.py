@@ -1,0 +1,83 @@
+"""Fit a Refiner's horizon blend on validation windows (never the test split).
+
+At each future frame the blend keeps a share of the Refiner's correction: the share, among evenly spaced
+ones from 0 to 1, whose worst error relative to the predictor alone, over the predictors fitted on, is
+lowest. A horizon where refining helps no predictor keeps the forecast; one where it helps every
+predictor keeps all of the correction.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from pydantic import BaseModel, Field
+
+from posefix.errors import PosefixInputError
+from posefix.io.dataset import windows
+from posefix.models.refiner import BLEND_STEP, Refiner
+from posefix.train.forecasts import forecast_sources
+from posefix.train.progress import TrainingProgress
+from posefix.train.windows import validation_sequences
+
+
+class FitHorizonBlendConfig(BaseModel):
+    model: str = Field(description="the Refiner to blend (name or folder)")
+    out: str = Field(description="folder for the Refiner with its blend")
+    data: str | None = None
+    forecasts: list[str] = Field(["zero-velocity", "constant-velocity", "mlp"],
+                                 description="the predictors fitted on (posefix.train.forecasts.FAMILY, 'mlp', MODULE:FACTORY)")
+    stride: int = Field(25, ge=1, description="frames between the validation windows")
+    shares: int = Field(21, ge=2, description="shares tried at each future frame, evenly spaced from 0 to 1")
+    seed: int = 0
+    threads: int | None = None
+
+
+def choose_blend(forecasts: dict[str, np.ndarray], refined: dict[str, np.ndarray], truth: np.ndarray,
+                 shares: np.ndarray) -> tuple[np.ndarray, dict[str, list[float]]]:
+    """Per future frame the share with the lowest worst ratio of error (refined with that share / the predictor
+    alone) over the predictors: (F,) shares and, per predictor, that ratio at each frame."""
+    ratios = {}
+    for name, forecast in forecasts.items():
+        correction = refined[name] - forecast
+        error = np.stack([np.linalg.norm(forecast + w * correction - truth, axis=-1).mean(axis=(0, 2)) for w in shares])
+        ratios[name] = error / np.maximum(error[:1], 1e-9)  # (shares, F)
+    worst = np.max(np.stack(list(ratios.values())), axis=0)
+    chosen = worst.argmin(axis=0)
+    frames = np.arange(truth.shape[1])
+    return shares[chosen], {name: ratio[chosen, frames].round(4).tolist() for name, ratio in ratios.items()}
+
+
+def fit_horizon_blend(config: FitHorizonBlendConfig, *, progress: bool = True) -> Path:
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    start = time.time()
+    source = Refiner.from_pretrained(config.model)
+    base = source.without(BLEND_STEP)
+    found = validation_sequences(config.data, base.skeleton, base.fps)
+    if found is None:
+        raise PosefixInputError(f"{base.skeleton} has no validation split to fit the blend on")
+    sequences, described = found
+    observed, future = base.config.observed, base.config.future
+    clean = windows(sequences, observed + future, config.stride)
+    past, truth = clean[:, :observed], clean[:, observed:]
+    rng = np.random.default_rng(config.seed)
+    sources = forecast_sources(config.forecasts, base.skeleton)
+    bar = TrainingProgress(len(sources), enabled=progress, unit=" mm", quantity="refined error at the last frame",
+                           label="refining for the horizon blend")
+    forecasts, refined = {}, {}
+    for name, forecast in sources.items():
+        forecasts[name] = forecast(past, truth, rng)
+        refined[name] = base.refine(past, forecasts[name], seed=config.seed).positions
+        bar.update(1, float(np.linalg.norm(refined[name][:, -1] - truth[:, -1], axis=-1).mean()))
+    bar.close()
+    blend, ratios = choose_blend(forecasts, refined, truth, np.linspace(0.0, 1.0, config.shares))
+    record = {"fitted_on": f"{len(clean)} windows of {described} ({observed} + {future} frames, stride {config.stride})",
+              "forecasts": list(sources), "error_ratio_by_frame": ratios, "wall_time_s": round(time.time() - start, 1),
+              "refiner": str(config.model)}
+    training = dict(base.config.training, horizon_blend=record)
+    model = Refiner(base.config.model_copy(update={"horizon_blend": [float(w) for w in blend], "training": training}),
+                    base.network)
+    return model.save_pretrained(Path(config.out))
