@@ -329,7 +329,7 @@ def write_forecast_card(folder: Path, forecast: list[dict], limits: tuple[str, .
         raise ValueError(f"the forecast records have no clean-input rows of {', '.join(needed) or 'a refined predictor'}; "
                          "run `posefix bench --task forecast` with this model shipped")
     published = [m for m in dict.fromkeys(r["method"] for r in scored if r["kind"] == "published") if m in at_1s]
-    best = f"; published: {min(published, key=at_1s.get)} {min(at_1s[m] for m in published):.1f}" if published else ""
+    best = f"; {min(published, key=at_1s.get)} {min(at_1s[m] for m in published):.1f}" if published else ""
     if kind == "refiner":
         pairs = ", ".join(f"{p} {at_1s[p]:.1f} -> {at_1s[f'{p} + refiner']:.1f}" for p in PREDICTORS if p in at_1s)
         headline = f"> MPJPE at 1000 ms on clean input, refined: {pairs} mm"

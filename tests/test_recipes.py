@@ -218,7 +218,7 @@ def test_forecaster_card_is_written_from_provenance_and_forecast_records(few_h36
     assert result.exit_code == 0, result.output
     card = (final / "CARD.md").read_text()
     assert card.startswith("# h36m22-mlp\n\n> MPJPE 112.5 mm at 1000 ms on clean input (zero-velocity 153.2, "
-                           "constant-velocity 190.0; published: PGBIG (published) 107.4)")
+                           "constant-velocity 190.0; PGBIG (published) 107.4)")
     assert "| mlp | 11.0 | 112.5 |" in card and "| zero-velocity | - | 153.2 |" in card
     assert "| PGBIG (published) | - | 107.4 |" in card
     assert "| published: TCD oracle best-of-5 | 100.1 |" in card.split("Oracle best-of-N rows")[1]
