@@ -197,19 +197,22 @@ def test_card_is_written_from_provenance_and_records(few_files, tmp_path):
     assert result.exit_code != 0 and "no provenance.json" in str(result.exception) + result.output
 
 
+def forecast_record(method, value, corruption="clean", kind="deployable", ms=1000):
+    """One record of `posefix bench --protocol h36m22@25fps --task forecast --json`."""
+    return {"method": method, "corruption": corruption, "metric": f"{ms} ms", "value": value, "n_windows": 2816,
+            "seconds": 1.0, "task": "forecast", "protocol": "h36m22@25fps", "kind": kind}
+
+
 def test_forecaster_card_is_written_from_provenance_and_forecast_records(few_h36m, tmp_path):
     final = run_recipe("h36m22-mlp", tmp_path / "run", overrides=QUICK["h36m22-mlp"], data=str(few_h36m), threads=1,
                        progress=False, log=lambda line: None)
 
-    def record(method, value, corruption="clean", kind="deployable", ms=1000):
-        return {"method": method, "corruption": corruption, "metric": f"{ms} ms", "value": value, "n_windows": 2816,
-                "seconds": 1.0, "task": "forecast", "protocol": "h36m22@25fps", "kind": kind}
-
-    records = [record("mlp", 11.0, ms=80), record("zero-velocity", 153.2), record("constant-velocity", 190.0),
-               record("mlp", 112.5), record("PGBIG (published)", 107.4, kind="published"),
-               record("tcd", 104.0), record("published: TCD oracle best-of-5", 100.1, kind="published oracle best-of-5"),
-               record("repairer + mlp", 113.0, "leg-arm"), record("repairer + zero-velocity", 153.9, "leg-arm"),
-               {**record("mlp", 2.0), "metric": "predictor ms/window", "kind": "timing"}]
+    r = forecast_record
+    records = [r("mlp", 11.0, ms=80), r("zero-velocity", 153.2), r("constant-velocity", 190.0), r("mlp", 112.5),
+               r("PGBIG (published)", 107.4, kind="published"), r("tcd", 104.0),
+               r("published: TCD oracle best-of-5", 100.1, kind="published oracle best-of-5"),
+               r("repairer + mlp", 113.0, "leg-arm"), r("repairer + zero-velocity", 153.9, "leg-arm"),
+               {**r("mlp", 2.0), "metric": "predictor ms/window", "kind": "timing"}]
     (tmp_path / "forecast.json").write_text(json.dumps(records))
     missing = CliRunner().invoke(app, ["card", str(final), "--repair", str(tmp_path / "forecast.json")])
     assert missing.exit_code != 0 and "pass --forecast" in str(missing.exception) + missing.output
@@ -232,15 +235,11 @@ def test_refiner_card_sets_each_predictor_beside_its_refined_rows(few_h36m, tmp_
     final = run_recipe("h36m22-refiner", tmp_path / "run", overrides=QUICK["h36m22-refiner"], data=str(few_h36m), threads=1,
                        progress=False, log=lambda line: None)
 
-    def record(method, value, corruption="clean", kind="deployable", ms=1000):
-        return {"method": method, "corruption": corruption, "metric": f"{ms} ms", "value": value, "n_windows": 189,
-                "seconds": 1.0, "task": "forecast", "protocol": "h36m22@25fps", "kind": kind}
-
-    records = [record("zero-velocity", 150.0), record("zero-velocity + refiner", 120.0), record("mlp", 100.0),
-               record("mlp + refiner", 98.0), record("mlp + refiner oracle best-of-5", 80.0, kind="oracle best-of-5"),
-               record("mlp + refiner without horizon-blend", 97.0),
-               record("repairer + mlp", 101.0, "leg-arm"), record("repairer + mlp + refiner", 99.0, "leg-arm"),
-               record("tcd", 110.0),
+    r = forecast_record
+    records = [r("zero-velocity", 150.0), r("zero-velocity + refiner", 120.0), r("mlp", 100.0), r("mlp + refiner", 98.0),
+               r("mlp + refiner oracle best-of-5", 80.0, kind="oracle best-of-5"),
+               r("mlp + refiner without horizon-blend", 97.0), r("repairer + mlp", 101.0, "leg-arm"),
+               r("repairer + mlp + refiner", 99.0, "leg-arm"), r("tcd", 110.0),
                {"method": "refiner", "corruption": "clean", "metric": "ms/forecast @ batch 1", "value": 40.0, "n_windows": 1,
                 "seconds": 1.0, "task": "speed", "protocol": "h36m22@25fps", "kind": "timing"}]
     (tmp_path / "forecast.json").write_text(json.dumps(records))
