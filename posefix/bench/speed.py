@@ -41,12 +41,13 @@ def run_speed_bench(repairer: Repairer, clean: np.ndarray, *, settings=DEFAULT_S
     offered = repairer.offered_steps()  # a sampler the model does not answer for is not timed either
     for steps, samples in [(steps, samples) for steps, samples in settings if steps in offered]:
         label = f"{'ddpm' if steps == repairer.config.diffusion_steps else 'ddim'} {steps} steps x {samples} samples"
+        # Batch 1 is timed first: right after a repair of every window (large arrays) it reads several times slower.
+        one = _time(lambda: repairer.repair(observed[0], mask[0], steps=steps, samples=samples, seed=0), repeats)
+        records.append(Record(label, metric="ms/window @ batch 1", value=one * 1000, seconds=one, **common))
         start = time.perf_counter()
         repaired = repairer.repair(all_observed, all_mask, steps=steps, samples=samples, seed=0).positions
         records.append(Record(label, metric="r-ADE (mm)", value=r_ade(repaired, clean, ~all_mask),
                               seconds=time.perf_counter() - start, **{**common, "n_windows": len(clean)}))
-        one = _time(lambda: repairer.repair(observed[0], mask[0], steps=steps, samples=samples, seed=0), repeats)
-        records.append(Record(label, metric="ms/window @ batch 1", value=one * 1000, seconds=one, **common))
         many = _time(lambda: repairer.repair(observed, mask, steps=steps, samples=samples, seed=0), max(1, repeats // 2))
         records.append(Record(label, metric="windows/s @ batch 64", value=len(observed) / many, seconds=many,
                               **{**common, "n_windows": len(observed)}))
