@@ -140,9 +140,7 @@ def spheres_hold(rigid: RigidLengths, positions: np.ndarray, exact: np.ndarray, 
     lengths)."""
     joints, centres, radii = rigid.spheres
     off_sphere = np.abs(np.linalg.norm(np.nan_to_num(positions[..., joints, :]) - centres, axis=-1) - radii)  # (B, T, S)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # spheres never seen: all-NaN columns
-        sphere_error = _nanmedian(np.where(exact[..., joints], off_sphere, np.nan), axis=1)
+    sphere_error = _nanmedian(np.where(exact[..., joints], off_sphere, np.nan), axis=1)  # NaN: never seen
     return ~(sphere_error > tolerance_mm)
 
 
