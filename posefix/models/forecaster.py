@@ -10,6 +10,7 @@ stands in for a typical frozen model in the benchmark and examples.
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -121,29 +122,52 @@ def pretrained_mlp(skeleton: str = "cmu25", fps: float = 25.0) -> MLPForecaster:
 
 
 def train_forecaster(windows: np.ndarray, config: ForecasterConfig, *, iterations: int, batch_size: int = 64,
-                     lr: float = 1e-3, seed: int = 0, mirror_perm: np.ndarray | None = None, on_step=None) -> MLPForecaster:
-    """Fit on clean (N, observed + future, J, 3) mm windows with the mean per-joint error as loss."""
+                     lr: float = 1e-3, seed: int = 0, mirror_perm: np.ndarray | None = None, velocity_weight: float = 0.0,
+                     horizon_power: float = 0.0, ema: float = 0.0, on_step=None) -> MLPForecaster:
+    """Fit on clean (N, L, J, 3) mm windows, L >= observed + future, each batch item read at a random start within
+    its window (windows L - observed - future + 1 frames apart then cover every start). The loss is the mean
+    per-joint error, future frame h weighted by h ** -horizon_power (mean weight 1: the far frames' large errors
+    would otherwise set most of the gradient), plus ``velocity_weight`` times the error of the frame-to-frame
+    motion; with ``ema`` the model returned holds the exponential moving average of the weights."""
+    span = config.observed + config.future
+    if windows.shape[1] < span:
+        raise ValueError(f"training windows of {windows.shape[1]} frames are shorter than {span} observed + future frames")
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
+    weights = torch.arange(1, config.future + 1, dtype=torch.float32) ** -horizon_power
+    weights = (weights / weights.mean())[None, :, None]
     model = MLPForecaster(config)
     network = model.network.train()
+    average = copy.deepcopy(network).eval() if ema else None
     optimizer = torch.optim.AdamW(network.parameters(), lr=lr, weight_decay=1e-4)
     for step in range(iterations):
         for group in optimizer.param_groups:
             group["lr"] = lr * 0.5 * (1 + math.cos(math.pi * step / iterations))
-        batch = windows[rng.integers(0, len(windows), batch_size)].copy()
+        picked = rng.integers(0, len(windows), batch_size)
+        starts = rng.integers(0, windows.shape[1] - span + 1, batch_size)
+        batch = windows[picked[:, None], starts[:, None] + np.arange(span)]
         if mirror_perm is not None:
             flip = rng.random(batch_size) < 0.5
             mirrored = batch[flip][:, :, mirror_perm]
             mirrored[..., 0] *= -1
             batch[flip] = mirrored
         batch = torch.from_numpy(batch)
-        pred = model.forward_offsets(batch[:, : config.observed])
-        loss = torch.linalg.norm(pred - batch[:, config.observed:], dim=-1).mean()
+        observed, future = batch[:, : config.observed], batch[:, config.observed:]
+        pred = model.forward_offsets(observed)
+        loss = (torch.linalg.norm(pred - future, dim=-1) * weights).mean()
+        if velocity_weight:
+            last = observed[:, -1:]
+            motion = torch.diff(torch.cat([last, pred], dim=1), dim=1) - torch.diff(torch.cat([last, future], dim=1), dim=1)
+            loss = loss + velocity_weight * torch.linalg.norm(motion, dim=-1).mean()
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
+        if average is not None:
+            with torch.no_grad():
+                decay = min(ema, (1 + step) / (10 + step))
+                for a, p in zip(average.parameters(), network.parameters()):
+                    a.lerp_(p, 1 - decay)
         if on_step:
             on_step(step, loss.item())
-    network.eval()
+    model.network = (average if average is not None else network).eval()
     return model

@@ -26,8 +26,11 @@ class TrainForecasterConfig(BaseModel):
     lr: PositiveFloat = 1e-3
     width: int = 256
     depth: int = 4
-    stride: int = 2
+    stride: PositiveInt = Field(2, description="frames between training windows; each window holds that many starts")
     phases: list[float] = [0.0, 0.2, 0.4, 0.6, 0.8]
+    velocity_weight: float = Field(0.0, ge=0, description="weight of the frame-to-frame motion error in the loss")
+    horizon_power: float = Field(0.0, ge=0, description="future frame h weighs h ** -horizon_power in the loss")
+    ema: float = Field(0.0, ge=0, lt=1, description="decay of the weights' moving average the model keeps (0: none)")
     seed: int = 0
     threads: int | None = None
 
@@ -38,7 +41,7 @@ def run(config: TrainForecasterConfig, progress: bool = True) -> Path:
     started = time.time()
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
-    windows = training_windows(find_root(config.data, config.skeleton, "train"), length=75, stride=config.stride,
+    windows = training_windows(find_root(config.data, config.skeleton, "train"), length=75 + config.stride - 1, stride=config.stride,
                                phases=config.phases, skeleton=config.skeleton)
     model_config = ForecasterConfig(skeleton=config.skeleton, width=config.width, depth=config.depth)
     log = open(out / "train.log", "a")
@@ -51,13 +54,15 @@ def run(config: TrainForecasterConfig, progress: bool = True) -> Path:
             log.flush()
 
     model = train_forecaster(windows, model_config, iterations=config.iterations, batch_size=config.batch_size, lr=config.lr,
-                             seed=config.seed, mirror_perm=skeletons.get(config.skeleton).mirror_permutation(), on_step=on_step)
+                             seed=config.seed, mirror_perm=skeletons.get(config.skeleton).mirror_permutation(),
+                             velocity_weight=config.velocity_weight, horizon_power=config.horizon_power, ema=config.ema, on_step=on_step)
     bar.close()
     log.close()
     model.config = model.config.model_copy(update={"training": {
         "data": f"{dataset_of(config.skeleton).title} train split, clean windows (50 + 25 frames, 25 fps, {config.skeleton}), stride "
-                f"{config.stride}, phases {config.phases}, mirrored",
+                f"{config.stride} (each window read at every start within it), phases {config.phases}, mirrored",
         "iterations": config.iterations, "batch_size": config.batch_size, "seed": config.seed,
+        "velocity_weight": config.velocity_weight, "horizon_power": config.horizon_power, "ema": config.ema,
         "wall_time_s": round(time.time() - started, 1), "machine": f"{platform.machine()}, {torch.get_num_threads()} threads, cpu",
     }})
     return model.save_pretrained(out / "final")
