@@ -6,6 +6,7 @@ import sys
 
 import numpy as np
 import pytest
+import torch
 
 from posefix.models import Repairer
 from posefix.train.repairer import TrainConfig, train_repairer
@@ -220,3 +221,32 @@ def test_fine_tuning_keeps_the_source_scales_when_the_patterns_change(tmp_path, 
     fresh = train_repairer(TrainConfig(data=str(data_root), out=str(tmp_path / "c"), patterns=["leg-arm"], **TINY),
                            progress=False)
     assert Repairer.from_pretrained(fresh).config.normalisation != Repairer.from_pretrained(source).config.normalisation
+
+
+def _constant_velocity_windows(rng, count, frames):
+    """Synthetic cmu25 windows in which every joint moves at its own constant velocity."""
+    start = rng.normal(0, 300, (count, 1, 25, 3))
+    velocity = rng.normal(0, 10, (count, 1, 25, 3))
+    return (start + velocity * np.arange(frames)[None, :, None, None]).astype(np.float32)
+
+
+@pytest.mark.parametrize("options", [{}, {"velocity_weight": 1.0, "horizon_power": 1.0, "ema": 0.9}])
+def test_forecaster_training_learns_to_continue_constant_velocity(options):
+    from posefix.models.forecaster import ForecasterConfig, train_forecaster
+
+    rng = np.random.default_rng(0)
+    windows = _constant_velocity_windows(rng, 256, 79)  # longer than 75: each is read at 5 starts
+    model = train_forecaster(windows, ForecasterConfig(width=64, depth=1), iterations=300, lr=3e-3, **options)
+    test = torch.from_numpy(_constant_velocity_windows(rng, 32, 75))
+    forecast = model.predict(test[:, :50], 25)
+    error = torch.linalg.norm(forecast - test[:, 50:], dim=-1).mean()
+    holding = torch.linalg.norm(test[:, 49:50] - test[:, 50:], dim=-1).mean()  # zero velocity, the untrained network
+    assert error < 0.5 * holding, (float(error), float(holding))
+
+
+def test_forecaster_training_refuses_windows_shorter_than_observed_and_future():
+    from posefix.models.forecaster import ForecasterConfig, train_forecaster
+
+    windows = _constant_velocity_windows(np.random.default_rng(0), 8, 60)
+    with pytest.raises(ValueError, match="shorter than 75"):
+        train_forecaster(windows, ForecasterConfig(width=8, depth=1), iterations=1)

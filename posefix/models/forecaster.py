@@ -144,8 +144,11 @@ def train_forecaster(windows: np.ndarray, config: ForecasterConfig, *, iteration
         for group in optimizer.param_groups:
             group["lr"] = lr * 0.5 * (1 + math.cos(math.pi * step / iterations))
         picked = rng.integers(0, len(windows), batch_size)
-        starts = rng.integers(0, windows.shape[1] - span + 1, batch_size)
-        batch = windows[picked[:, None], starts[:, None] + np.arange(span)]
+        if windows.shape[1] > span:
+            starts = rng.integers(0, windows.shape[1] - span + 1, batch_size)
+            batch = windows[picked[:, None], starts[:, None] + np.arange(span)]
+        else:
+            batch = windows[picked]
         if mirror_perm is not None:
             flip = rng.random(batch_size) < 0.5
             mirrored = batch[flip][:, :, mirror_perm]

@@ -26,7 +26,8 @@ class TrainForecasterConfig(BaseModel):
     lr: PositiveFloat = 1e-3
     width: int = 256
     depth: int = 4
-    stride: PositiveInt = Field(2, description="frames between training windows; each window holds that many starts")
+    stride: PositiveInt = Field(2, description="frames between training windows")
+    all_starts: bool = Field(False, description="read each window at every start up to the next window's (stride of them)")
     phases: list[float] = [0.0, 0.2, 0.4, 0.6, 0.8]
     velocity_weight: float = Field(0.0, ge=0, description="weight of the frame-to-frame motion error in the loss")
     horizon_power: float = Field(0.0, ge=0, description="future frame h weighs h ** -horizon_power in the loss")
@@ -41,7 +42,8 @@ def run(config: TrainForecasterConfig, progress: bool = True) -> Path:
     started = time.time()
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
-    windows = training_windows(find_root(config.data, config.skeleton, "train"), length=75 + config.stride - 1, stride=config.stride,
+    windows = training_windows(find_root(config.data, config.skeleton, "train"), length=75 + (config.stride - 1 if config.all_starts else 0),
+                               stride=config.stride,
                                phases=config.phases, skeleton=config.skeleton)
     model_config = ForecasterConfig(skeleton=config.skeleton, width=config.width, depth=config.depth)
     log = open(out / "train.log", "a")
@@ -60,7 +62,7 @@ def run(config: TrainForecasterConfig, progress: bool = True) -> Path:
     log.close()
     model.config = model.config.model_copy(update={"training": {
         "data": f"{dataset_of(config.skeleton).title} train split, clean windows (50 + 25 frames, 25 fps, {config.skeleton}), stride "
-                f"{config.stride} (each window read at every start within it), phases {config.phases}, mirrored",
+                f"{config.stride}{' (each read at every start within it)' if config.all_starts else ''}, phases {config.phases}, mirrored",
         "iterations": config.iterations, "batch_size": config.batch_size, "seed": config.seed,
         "velocity_weight": config.velocity_weight, "horizon_power": config.horizon_power, "ema": config.ema,
         "wall_time_s": round(time.time() - started, 1), "machine": f"{platform.machine()}, {torch.get_num_threads()} threads, cpu",
