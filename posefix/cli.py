@@ -581,8 +581,9 @@ def bench(
             # One sample a frame, the Stream's default: the latency a live loop gets.
             records = run_stream_bench(windows, repairer, patterns=chosen, every=2 if quick else 10, seed=seed,
                                        samples=1, on_progress=lambda: progress.advance(bar))
-            tables = [report.pivot_table(records, "live repair, frame by frame (posefix.Stream, 1 sample, batch 1, "
-                                         "2 threads)", rows="corruption", columns="metric")]
+            tables = [report.pivot_table([r for r in records if r.method == method], f"live repair, frame by frame: {method} "
+                                         "(posefix.Stream, batch 1, 2 threads)", rows="corruption", columns="metric")
+                      for method in dict.fromkeys(r.method for r in records)]
         elif task == Task.repair:
             from posefix.bench.repair import run_repair_bench
 

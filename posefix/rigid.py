@@ -16,6 +16,10 @@ from functools import cached_property
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+# Gauss-Seidel sweeps of the projection: the constraints conflict a little (bones and spheres), so it keeps creeping
+# for hundreds of sweeps; 30 is what the shipped models were trained and measured with.
+SWEEPS = 30
+
 
 class RigidLengths(BaseModel):
     model_config = ConfigDict(extra="forbid")
@@ -145,7 +149,7 @@ def spheres_hold(rigid: RigidLengths, positions: np.ndarray, exact: np.ndarray, 
 
 
 def enforce_rigid_lengths(positions: np.ndarray, movable: np.ndarray, rigid: RigidLengths, *, lengths: np.ndarray | None = None,
-                          anchors: np.ndarray | None = None, spheres: np.ndarray | None = None, iterations: int = 30) -> np.ndarray:
+                          anchors: np.ndarray | None = None, spheres: np.ndarray | None = None, iterations: int = SWEEPS) -> np.ndarray:
     """Move joints onto the rigid lengths (Gauss-Seidel over the spheres, then over groups of pairs that share no joint).
 
     positions (B, T, J, 3) mm; movable (B, T, J) in [0, 1]: how freely each joint moves (0: fixed);
@@ -197,7 +201,7 @@ def enforce_rigid_lengths(positions: np.ndarray, movable: np.ndarray, rigid: Rig
 
 
 def guess_on_rigid_lengths(guess: np.ndarray, values: np.ndarray, seen: np.ndarray, rigid: RigidLengths,
-                           tolerance_mm: float = 5.0, leave: np.ndarray | None = None) -> np.ndarray:
+                           tolerance_mm: float = 5.0, leave: np.ndarray | None = None, iterations: int = SWEEPS) -> np.ndarray:
     """A first guess (B, T, J, 3) with its missing joints moved onto the lengths the input shows.
 
     A continuation of fast motion over a long gap at a window's end can leave a knee half a metre
@@ -208,5 +212,6 @@ def guess_on_rigid_lengths(guess: np.ndarray, values: np.ndarray, seen: np.ndarr
     seen = np.asarray(seen, bool)
     lengths, stretch, spheres = measured_lengths(rigid, values, seen, tolerance_mm)
     keep = stretch > tolerance_mm if leave is None else np.asarray(leave, bool) | (stretch > tolerance_mm)
-    projected = enforce_rigid_lengths(guess, (~seen).astype(np.float32), rigid, lengths=lengths, anchors=seen, spheres=spheres)
+    projected = enforce_rigid_lengths(guess, (~seen).astype(np.float32), rigid, lengths=lengths, anchors=seen, spheres=spheres,
+                                      iterations=iterations)
     return np.where(keep[:, None, None, None], guess, projected).astype(guess.dtype, copy=False)

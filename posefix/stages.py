@@ -50,6 +50,11 @@ class RepairStage(ABC):
     def repair_batch(self, positions: np.ndarray, mask: np.ndarray, confidence: np.ndarray | None = None) -> RepairResult:
         """positions (B, T, J, 3) float32 (NaN where missing), mask (B, T, J) -> complete positions."""
 
+    def for_stream(self) -> RepairStage:
+        """The stage as ``posefix.Stream`` runs it, one window a frame: settings that cut the latency where the stage
+        has any (the Repairer's projection sweeps), else the stage itself."""
+        return self
+
     def check_options(self, options: dict) -> None:
         unknown = sorted(set(options) - set(self.options))
         if unknown:

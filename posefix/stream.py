@@ -30,12 +30,13 @@ class StreamFrame:
 
 class Stream:
     def __init__(self, stage: RepairStage, *, fps: float | None = None, window: int | None = None,
-                 samples: int | None = 1, seed: int | None = 0, **options):
+                 samples: int | None = 1, seed: int | None = 0, stream_settings: bool = True, **options):
         """``stage`` repairs each window (a Repairer, or any repair stage); ``fps`` is the stream's rate (default: the
         model's); ``window`` the frames kept (default: the model's window); ``samples`` the samples averaged per
-        frame (1 keeps the latency lowest)."""
+        frame (1 keeps the latency lowest); ``stream_settings`` runs the stage as it runs in a stream (its
+        ``for_stream()``: the Repairer's projections take fewer sweeps), False runs it as given."""
         config = getattr(stage, "config", None)
-        self.stage = stage
+        self.stage = stage.for_stream() if stream_settings and isinstance(stage, RepairStage) else stage
         self.fps = check_fps(fps if fps is not None else getattr(config, "fps", 25.0))
         self.window = int(window or getattr(config, "window", 50))
         if self.window < 2:

@@ -1,4 +1,5 @@
-"""The shipped h36m17 Repairer on Human3.6M's validation subject (S11, never trained on), as it comes and from a camera."""
+"""The shipped Human3.6M models on the validation subject (S11, never trained on): the h36m17 Repairer as it comes and
+from a camera, the h36m22 Repairer and forecaster."""
 
 import numpy as np
 import pytest
@@ -48,3 +49,30 @@ def test_the_shipped_h36m22_repairer_beats_interpolation_on_held_out_motion(tmp_
         linear = joint_errors(LinearInterpolation().repair(holes, mask).positions, windows)[~mask].mean()
         repaired = joint_errors(repairer.repair(holes, mask, seed=0).positions, windows)[~mask].mean()
         assert repaired < ratio * linear, (pattern, repaired, linear)
+
+
+def test_the_shipped_h36m22_forecaster_beats_zero_and_constant_velocity_on_held_out_motion(tmp_path_factory):
+    import torch
+
+    from posefix.models.forecaster import MLPForecaster
+
+    root = unpack_h36m(tmp_path_factory.mktemp("h36m22-forecast"), "S11")
+    motion = [read_expmap(root / "S11" / f"{action}_1.txt", fps=25.0, skeleton="h36m22").positions
+              for action in ("walking", "eating", "phoning", "sitting", "greeting", "directions")]
+    windows = torch.from_numpy(np.stack([m[i:i + 75] for m in motion for i in range(0, min(len(m) - 75, 800), 40)]).astype(np.float32))
+    past, future = windows[:, :50], windows[:, 50:]
+    forecast = MLPForecaster.from_pretrained("h36m22").predict(past, 25)
+    velocity = past[:, -1:] - past[:, -2:-1]
+    baselines = {"zero velocity": past[:, -1:].expand_as(future),
+                 "constant velocity": past[:, -1:] + velocity * torch.arange(1, 26)[None, :, None, None]}
+
+    def error(prediction, frame):  # mm, mean over windows and joints at one future frame (1-based)
+        return float(torch.linalg.norm(prediction[:, frame - 1] - future[:, frame - 1], dim=-1).mean())
+
+    ours = {frame: error(forecast, frame) for frame in (2, 10, 25)}  # 80, 400, 1000 ms
+    # Measured: 10.66 / 53.46 / 96.83 mm (zero velocity 23.93 / 88.83 / 125.81, constant velocity 13.94 / 128.47 / 356.10).
+    MEASURED = {2: 10.66, 10: 53.46, 25: 96.83}
+    for frame, value in ours.items():
+        for name, baseline in baselines.items():
+            assert value < 0.9 * error(baseline, frame), (frame, name, value)
+        assert value < 1.05 * MEASURED[frame], (frame, value, MEASURED[frame])

@@ -6,9 +6,11 @@ import sys
 
 import numpy as np
 import pytest
+import torch
 
 from posefix import Repairer, Stream
 from posefix.adapters import ZeroVelocity
+from posefix.baselines import LinearInterpolation
 from posefix.errors import PosefixInputError
 
 
@@ -97,3 +99,39 @@ def test_repair_stream_npy(occluded, tmp_path):
     out = io.BytesIO(result.stdout)
     frames = [np.lib.format.read_array(out) for _ in range(20)]
     assert all(f.shape == (25, 3) and np.isfinite(f).all() for f in frames)
+
+
+def test_a_stream_runs_the_repairer_with_fewer_projection_sweeps(repairer, occluded):
+    from posefix.models.repairer import STREAM_RIGID_SWEEPS
+    from posefix.rigid import SWEEPS
+
+    assert Stream(repairer).stage.rigid_sweeps == STREAM_RIGID_SWEEPS < SWEEPS == repairer.rigid_sweeps
+    assert Stream(repairer, stream_settings=False).stage is repairer
+    linear = LinearInterpolation()
+    assert Stream(linear).stage is linear  # a stage with no stream settings runs as it is
+    window = occluded[:50]
+    full = repairer.repair(window, seed=0).positions
+    fewer = repairer.with_rigid_sweeps(STREAM_RIGID_SWEEPS).repair(window, seed=0).positions
+    change = np.linalg.norm(fewer - full, axis=-1)
+    assert 0 < change.mean() < 1.0  # mm; the sweeps creep on (a joint of this window moves 19 mm from 10 to 30 sweeps)
+    assert repairer.without("mirroring").with_rigid_sweeps(3).without("end-correction").rigid_sweeps == 3
+    for bad in (0, 2.5, True):
+        with pytest.raises(PosefixInputError, match="sweeps"):
+            repairer.with_rigid_sweeps(bad)
+
+
+def test_the_stream_benchmark_times_the_stream_settings_beside_the_stage_as_given(repairer, walking):
+    from posefix.bench.protocols import WindowSet
+    from posefix.bench.stream import run_stream_bench
+
+    clean = np.stack([walking.positions[:50], walking.positions[25:75]])
+    windows = WindowSet("cmu25@25fps", 50, 0, 25.0, "cmu25", clean)
+    threads = torch.get_num_threads()
+    records = run_stream_bench(windows, repairer, patterns=["leg-arm"], every=1, threads=threads)
+    by = {(r.method, r.metric): r.value for r in records}
+    for method in ("stream (1 sample)", "stream (1 sample), offline settings"):
+        assert by[(method, "ms per frame (median)")] > 0
+        assert 0 < by[(method, "newest-frame r-ADE (mm)")] < 100
+    # Both play the same frames; the offline repair they are set beside is the same.
+    assert by[("stream (1 sample)", "offline r-ADE, same frames (mm)")] == by[("stream (1 sample), offline settings",
+                                                                              "offline r-ADE, same frames (mm)")]

@@ -19,33 +19,35 @@ STREAM_PATTERNS = ("random-joints-0.2", "leg-arm", "missing-frames", "estimator"
 
 def run_stream_bench(windows: WindowSet, repairer, *, patterns=STREAM_PATTERNS, every: int = 10, samples: int = 1,
                      threads: int = 2, seed: int = 0, on_progress=None) -> list[Record]:
-    """Every ``every``-th window is played frame by frame (its first frames warm the stream up like any other)."""
+    """Every ``every``-th window is played frame by frame (its first frames warm the stream up like any other), with
+    the stream's settings (``RepairStage.for_stream``) and, beside them, with the stage as given (what they buy)."""
     torch.set_num_threads(threads)
     clean = windows.windows[::every]
     records = []
     common = dict(task="stream", protocol=windows.protocol, n_windows=len(clean))
+    name = f"stream ({samples} sample{'s' if samples > 1 else ''})"
     for pattern in patterns:
         observed, mask = corrupt_windows(clean, pattern, windows.skeleton, seed)
         offline = repairer.repair(observed, mask, fps=windows.fps, samples=samples, seed=seed).positions
-        latencies, live_errors, offline_errors, apart = [], [], [], []
-        for w in range(len(clean)):
-            stream = Stream(repairer, fps=windows.fps, samples=samples, seed=seed)
-            for t in range(clean.shape[1]):
-                start = time.perf_counter()
-                frame = stream.push(observed[w, t])
-                latencies.append(time.perf_counter() - start)
-                missing = ~mask[w, t]
-                if missing.any() and t >= 1:
-                    live_errors.append(joint_errors(frame.position, clean[w, t])[missing])
-                    offline_errors.append(joint_errors(offline[w, t], clean[w, t])[missing])
-                    apart.append(joint_errors(frame.position, offline[w, t])[missing])
-        ms = np.array(latencies) * 1000
-        for metric, value in (("ms per frame (median)", np.median(ms)), ("ms per frame (95th percentile)", np.percentile(ms, 95)),
-                              ("newest-frame r-ADE (mm)", np.concatenate(live_errors).mean()),
-                              ("offline r-ADE, same frames (mm)", np.concatenate(offline_errors).mean()),
-                              ("newest frame to offline repair (mm)", np.concatenate(apart).mean())):
-            records.append(Record(f"stream ({samples} sample{'s' if samples > 1 else ''})", pattern, metric, float(value),
-                                  seconds=float(ms.sum() / 1000), **common))
+        for method, stream_settings in ((name, True), (f"{name}, offline settings", False)):
+            latencies, live_errors, offline_errors, apart = [], [], [], []
+            for w in range(len(clean)):
+                stream = Stream(repairer, fps=windows.fps, samples=samples, seed=seed, stream_settings=stream_settings)
+                for t in range(clean.shape[1]):
+                    start = time.perf_counter()
+                    frame = stream.push(observed[w, t])
+                    latencies.append(time.perf_counter() - start)
+                    missing = ~mask[w, t]
+                    if missing.any() and t >= 1:
+                        live_errors.append(joint_errors(frame.position, clean[w, t])[missing])
+                        offline_errors.append(joint_errors(offline[w, t], clean[w, t])[missing])
+                        apart.append(joint_errors(frame.position, offline[w, t])[missing])
+            ms = np.array(latencies) * 1000
+            for metric, value in (("ms per frame (median)", np.median(ms)), ("ms per frame (95th percentile)", np.percentile(ms, 95)),
+                                  ("newest-frame r-ADE (mm)", np.concatenate(live_errors).mean()),
+                                  ("offline r-ADE, same frames (mm)", np.concatenate(offline_errors).mean()),
+                                  ("newest frame to offline repair (mm)", np.concatenate(apart).mean())):
+                records.append(Record(method, pattern, metric, float(value), seconds=float(ms.sum() / 1000), **common))
         if on_progress:
             on_progress()
     return records

@@ -15,6 +15,7 @@ Inputs, per frame and joint: the noisy value ``x_t`` (3), the first guess
 
 from __future__ import annotations
 
+import functools
 import math
 
 import torch
@@ -38,10 +39,15 @@ class NetworkConfig(BaseModel):
 
 
 def step_embedding(t: torch.Tensor, dim: int) -> torch.Tensor:
-    half = dim // 2
-    freqs = torch.exp(-math.log(10000.0) * torch.arange(half, device=t.device) / half)
-    angles = t.float()[:, None] * freqs[None]
+    angles = t.float()[:, None] * _frequencies(dim, t.device)[None]
     return torch.cat([angles.sin(), angles.cos()], dim=-1)
+
+
+@functools.lru_cache(maxsize=None)
+def _frequencies(dim: int, device: torch.device) -> torch.Tensor:
+    half = dim // 2
+    with torch.inference_mode(False):  # a plain tensor, whichever mode first asks for it
+        return torch.exp(-math.log(10000.0) * torch.arange(half, device=device) / half)
 
 
 class _Modulated(nn.Module):

@@ -26,11 +26,14 @@ class CosineSchedule:
         betas = [min(1 - f(t + 1) / f(t), max_beta) for t in range(num_steps)]
         self.betas = torch.tensor(betas, dtype=torch.float64)
         self.alpha_bar = torch.cumprod(1 - self.betas, dim=0)
+        alpha_bar = self.alpha_bar.float()
+        self._signal, self._noise = alpha_bar.sqrt(), (1 - alpha_bar).sqrt()
 
     def signal_and_noise(self, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(sqrt(alpha_bar), sqrt(1 - alpha_bar)) at integer steps ``t``, float32."""
-        alpha_bar = self.alpha_bar.to(t.device)[t].float()
-        return alpha_bar.sqrt(), (1 - alpha_bar).sqrt()
+        if t.device != self._signal.device:
+            self._signal, self._noise = self._signal.to(t.device), self._noise.to(t.device)
+        return self._signal[t], self._noise[t]
 
     def add_noise(self, x0: torch.Tensor, noise: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         a, s = self.signal_and_noise(t)

@@ -12,6 +12,7 @@ below 1 lets them move).
 
 from __future__ import annotations
 
+import copy as copy_module
 import functools
 
 import numpy as np
@@ -28,7 +29,7 @@ from posefix.models.base import PretrainedModel
 from posefix.models.calibration import UncertaintyCalibration, noise_level
 from posefix.models.conditional import ConditionalDenoiser, DiffusionModelConfig
 from posefix.models.end_correction import EndCorrection, EndCorrectionConfig
-from posefix.rigid import RigidLengths, enforce_rigid_lengths, guess_on_rigid_lengths, measured_lengths, spheres_hold
+from posefix.rigid import SWEEPS, RigidLengths, enforce_rigid_lengths, guess_on_rigid_lengths, measured_lengths, spheres_hold
 from posefix.skeletons import LIMBS
 from posefix.smoothing import SavitzkyGolay
 from posefix.stages import RepairResult, RepairStage
@@ -39,6 +40,7 @@ NOISY_CONFIDENCE = 0.5
 # Rigid lengths seen to vary by more than this (mm, std over frames) mark an observation as noisy;
 # seen joints this far off a fixed-point sphere mean the input is not in the training's body frame.
 RIGID_TOLERANCE_MM = 5.0
+STREAM_RIGID_SWEEPS = 10  # a stream's projections: see Repairer.for_stream
 # Windows sampled in one batch: bounds memory whatever the sequence's length.
 WINDOW_CHUNK = 128
 # Longer sequences are repaired in segments of this many frames (with context either side): the working memory
@@ -187,6 +189,7 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
                                if config.end_correction is not None else None)
         self.body_frame = True  # turn input into the pelvis frame where the model was trained in it (BODY_FRAME_STEP)
         self.temporal_smoothing = True  # smooth a denoised sequence's repair in time (SMOOTHING_STEP)
+        self.rigid_sweeps = SWEEPS  # of both projections onto the rigid lengths (posefix.rigid)
 
     def weight_parts(self) -> dict[str, torch.nn.Module]:
         """The modules a model folder stores, by the prefix of their tensors' names (posefix.hub)."""
@@ -226,7 +229,21 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         copy.end_correction = self.end_correction
         copy.body_frame = self.body_frame and step != BODY_FRAME_STEP
         copy.temporal_smoothing = self.temporal_smoothing and step != SMOOTHING_STEP
+        copy.rigid_sweeps = self.rigid_sweeps
         return copy
+
+    def with_rigid_sweeps(self, sweeps: int) -> Repairer:
+        """A copy (same network) whose projections onto the rigid lengths take ``sweeps`` Gauss-Seidel sweeps: fewer
+        are faster and a little less exact (r-ADE on S11, 10 sweeps against 30: +0.01 mm)."""
+        if isinstance(sweeps, bool) or not isinstance(sweeps, (int, np.integer)) or sweeps < 1:
+            raise PosefixInputError(f"sweeps must be a whole number of at least 1, got {sweeps!r}")
+        copy = copy_module.copy(self)
+        copy.rigid_sweeps = int(sweeps)
+        return copy
+
+    def for_stream(self) -> Repairer:
+        """What a ``posefix.Stream`` runs: this model with ``STREAM_RIGID_SWEEPS`` sweeps, for a lower latency a frame."""
+        return self.with_rigid_sweeps(min(self.rigid_sweeps, STREAM_RIGID_SWEEPS))
 
 
 
@@ -239,7 +256,8 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         guess = first_guess(values, mask, edge_decay=edge_decay, future_frames=c.future_frames, future_decay=c.future_decay,
                             hold_edges=noisy)
         if c.rigid_guess and c.rigid is not None and self.runs("rigid-guess"):
-            guess = guess_on_rigid_lengths(guess, values, mask, c.rigid, RIGID_TOLERANCE_MM, leave=noisy)
+            guess = guess_on_rigid_lengths(guess, values, mask, c.rigid, RIGID_TOLERANCE_MM, leave=noisy,
+                                           iterations=self.rigid_sweeps)
         return guess
 
     # --- the scale of the diffused correction ---
@@ -522,7 +540,7 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
             lengths = np.where(stretched[:, None], self.config.rigid.reference_lengths, lengths)
             exact = exact & ~stretched[:, None, None]
             projected = enforce_rigid_lengths(repaired, 1 - keep[..., 0], self.config.rigid, lengths=lengths, anchors=exact,
-                                              spheres=spheres | stretched[:, None])
+                                              spheres=spheres | stretched[:, None], iterations=self.rigid_sweeps)
             draws += (projected - repaired)[None]  # every sample moves with the mean: the spread is unchanged
             repaired = projected
         exact_input = ~noisy

@@ -85,13 +85,13 @@ class Skeleton:
 
     def mirror_permutation(self) -> np.ndarray:
         """Index array that swaps left and right joints (use with x negated)."""
-        perm = np.arange(self.num_joints)
-        swapped = {_swap_side(name): j for j, name in enumerate(self.joint_names)}
-        for j, name in enumerate(self.joint_names):
-            partner = swapped.get(name)
-            if partner is not None:
-                perm[j] = partner
-        return perm
+        return np.array(_mirror_permutation(self.joint_names))
+
+
+@lru_cache(maxsize=None)
+def _mirror_permutation(joint_names: tuple[str, ...]) -> tuple[int, ...]:
+    swapped = {_swap_side(name): j for j, name in enumerate(joint_names)}
+    return tuple(swapped.get(name, j) for j, name in enumerate(joint_names))
 
 
 def _swap_side(name: str) -> str:
