@@ -54,6 +54,7 @@ def test_the_shipped_h36m22_repairer_beats_interpolation_on_held_out_motion(tmp_
 def test_the_shipped_h36m22_forecaster_beats_zero_and_constant_velocity_on_held_out_motion(tmp_path_factory):
     import torch
 
+    from posefix.adapters import ConstantVelocity, ZeroVelocity
     from posefix.models.forecaster import MLPForecaster
 
     root = unpack_h36m(tmp_path_factory.mktemp("h36m22-forecast"), "S11")
@@ -62,9 +63,8 @@ def test_the_shipped_h36m22_forecaster_beats_zero_and_constant_velocity_on_held_
     windows = torch.from_numpy(np.stack([m[i:i + 75] for m in motion for i in range(0, min(len(m) - 75, 800), 40)]).astype(np.float32))
     past, future = windows[:, :50], windows[:, 50:]
     forecast = MLPForecaster.from_pretrained("h36m22").predict(past, 25)
-    velocity = past[:, -1:] - past[:, -2:-1]
-    baselines = {"zero velocity": past[:, -1:].expand_as(future),
-                 "constant velocity": past[:, -1:] + velocity * torch.arange(1, 26)[None, :, None, None]}
+    baselines = {"zero velocity": ZeroVelocity("h36m22").predict(past, 25),
+                 "constant velocity": ConstantVelocity("h36m22").predict(past, 25)}
 
     def error(prediction, frame):  # mm, mean over windows and joints at one future frame (1-based)
         return float(torch.linalg.norm(prediction[:, frame - 1] - future[:, frame - 1], dim=-1).mean())

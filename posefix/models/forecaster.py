@@ -21,6 +21,7 @@ from torch import nn
 from posefix import skeletons
 from posefix.errors import PosefixInputError
 from posefix.models.base import FORMAT_VERSION, PretrainedModel
+from posefix.train.loop import update_average
 
 
 
@@ -166,10 +167,7 @@ def train_forecaster(windows: np.ndarray, config: ForecasterConfig, *, iteration
         loss.backward()
         optimizer.step()
         if average is not None:
-            with torch.no_grad():
-                decay = min(ema, (1 + step) / (10 + step))
-                for a, p in zip(average.parameters(), network.parameters()):
-                    a.lerp_(p, 1 - decay)
+            update_average(average, network, ema, step)
         if on_step:
             on_step(step, loss.item())
     model.network = (average if average is not None else network).eval()

@@ -235,10 +235,8 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
     def with_rigid_sweeps(self, sweeps: int) -> Repairer:
         """A copy (same network) whose projections onto the rigid lengths take ``sweeps`` Gauss-Seidel sweeps: fewer
         are faster and a little less exact (S11 r-ADE, h36m17 and h36m22, 10 sweeps against 30: +0.01 to +0.02 mm)."""
-        if isinstance(sweeps, bool) or not isinstance(sweeps, (int, np.integer)) or sweeps < 1:
-            raise PosefixInputError(f"sweeps must be a whole number of at least 1, got {sweeps!r}")
         copy = copy_module.copy(self)
-        copy.rigid_sweeps = int(sweeps)
+        copy.rigid_sweeps = check_count(sweeps, "sweeps")
         return copy
 
     def for_stream(self) -> Repairer:

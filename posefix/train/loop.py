@@ -98,10 +98,7 @@ def fit(network: torch.nn.Module, loss_fn: LossFn, settings: LoopConfig, out: Pa
         loss.backward()
         torch.nn.utils.clip_grad_norm_(network.parameters(), 1.0)
         optimizer.step()
-        with torch.no_grad():
-            decay = min(settings.ema, (1 + step) / (10 + step))
-            for e, p in zip(ema.parameters(), network.parameters()):
-                e.lerp_(p, 1 - decay)
+        update_average(ema, network, settings.ema, step)
         running = loss.item() if running is None else 0.98 * running + 0.02 * loss.item()
         if rank == 0:
             bar.update(1, loss=running)
@@ -115,6 +112,14 @@ def fit(network: torch.nn.Module, loss_fn: LossFn, settings: LoopConfig, out: Pa
         # Every process records a digest of its weights: data parallelism must keep them identical.
         (out / f"rank{rank}.sha256").write_text(digest(network) + "\n")
     return ema, time.time() - started
+
+
+@torch.no_grad()
+def update_average(average: torch.nn.Module, network: torch.nn.Module, decay: float, step: int) -> None:
+    """One step of the weights' moving average; the decay ramps up from 0.1 so early weights fade fast."""
+    decay = min(decay, (1 + step) / (10 + step))
+    for a, p in zip(average.parameters(), network.parameters()):
+        a.lerp_(p, 1 - decay)
 
 
 def digest(network: torch.nn.Module) -> str:
