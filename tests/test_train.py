@@ -250,3 +250,17 @@ def test_forecaster_training_refuses_windows_shorter_than_observed_and_future():
     windows = _constant_velocity_windows(np.random.default_rng(0), 8, 60)
     with pytest.raises(ValueError, match="shorter than 75"):
         train_forecaster(windows, ForecasterConfig(width=8, depth=1), iterations=1)
+
+
+def test_forecaster_training_keeps_the_weights_that_score_best_on_validation():
+    from posefix.models.forecaster import ForecasterConfig, train_forecaster, validation_error
+
+    rng = np.random.default_rng(0)
+    windows, held = _constant_velocity_windows(rng, 256, 75), _constant_velocity_windows(rng, 64, 75)
+    checks = []
+    model = train_forecaster(windows, ForecasterConfig(width=64, depth=1), iterations=250, lr=3e-3, validation=held,
+                             check_every=100, on_check=lambda step, error: checks.append((step, error)))
+    assert [step for step, _ in checks] == [100, 200, 250]  # every 100 steps and at the end
+    assert validation_error(model, held) == pytest.approx(min(error for _, error in checks), rel=1e-5)
+    untrained = validation_error(train_forecaster(windows, ForecasterConfig(width=64, depth=1), iterations=1), held)
+    assert min(error for _, error in checks) < 0.5 * untrained

@@ -124,12 +124,16 @@ def pretrained_mlp(skeleton: str = "cmu25", fps: float = 25.0) -> MLPForecaster:
 
 def train_forecaster(windows: np.ndarray, config: ForecasterConfig, *, iterations: int, batch_size: int = 64,
                      lr: float = 1e-3, seed: int = 0, mirror_perm: np.ndarray | None = None, velocity_weight: float = 0.0,
-                     horizon_power: float = 0.0, ema: float = 0.0, on_step=None) -> MLPForecaster:
+                     horizon_power: float = 0.0, ema: float = 0.0, on_step=None, validation: np.ndarray | None = None,
+                     check_every: int = 0, on_check=None) -> MLPForecaster:
     """Fit on clean (N, L, J, 3) mm windows, L >= observed + future, each batch item read at a random start within
     its window (windows L - observed - future + 1 frames apart then cover every start). The loss is the mean
     per-joint error, future frame h weighted by h ** -horizon_power (mean weight 1: the far frames' large errors
     would otherwise set most of the gradient), plus ``velocity_weight`` times the error of the frame-to-frame
-    motion; with ``ema`` the model returned holds the exponential moving average of the weights."""
+    motion; with ``ema`` the model returned holds the exponential moving average of the weights. With ``validation``
+    windows (N, observed + future, J, 3) and ``check_every``, the weights are scored on them every ``check_every``
+    steps and at the end (``validation_error``), ``on_check(step, error)`` is told each score, and the best-scoring
+    weights are returned: the step count is chosen on held-out motion, not fixed in advance."""
     span = config.observed + config.future
     if windows.shape[1] < span:
         raise ValueError(f"training windows of {windows.shape[1]} frames are shorter than {span} observed + future frames")
@@ -141,6 +145,8 @@ def train_forecaster(windows: np.ndarray, config: ForecasterConfig, *, iteration
     network = model.network.train()
     average = copy.deepcopy(network).eval() if ema else None
     optimizer = torch.optim.AdamW(network.parameters(), lr=lr, weight_decay=1e-4)
+    checking = validation is not None and check_every > 0
+    best_error, best_state = math.inf, None
     for step in range(iterations):
         for group in optimizer.param_groups:
             group["lr"] = lr * 0.5 * (1 + math.cos(math.pi * step / iterations))
@@ -170,5 +176,26 @@ def train_forecaster(windows: np.ndarray, config: ForecasterConfig, *, iteration
             update_average(average, network, ema, step)
         if on_step:
             on_step(step, loss.item())
-    model.network = (average if average is not None else network).eval()
+        if checking and ((step + 1) % check_every == 0 or step + 1 == iterations):
+            scored = MLPForecaster(config, copy.deepcopy(average if average is not None else network))
+            error = validation_error(scored, validation)
+            if on_check:
+                on_check(step + 1, error)
+            if error < best_error:
+                best_error, best_state = error, scored.network
+    if best_state is not None:
+        model.network = best_state
+    else:
+        model.network = (average if average is not None else network).eval()
     return model
+
+
+def validation_error(model: MLPForecaster, windows: np.ndarray, batch: int = 512) -> float:
+    """Mean per-joint error (mm) over the future frames of clean (N, observed + future, J, 3) windows."""
+    o = model.config.observed
+    errors = []
+    for start in range(0, len(windows), batch):
+        chunk = torch.from_numpy(np.ascontiguousarray(windows[start:start + batch], dtype=np.float32))
+        forecast = model.predict(chunk[:, :o], model.config.future)
+        errors.append(torch.linalg.norm(forecast - chunk[:, o:o + model.config.future], dim=-1).mean(dim=(1, 2)))
+    return float(torch.cat(errors).mean())

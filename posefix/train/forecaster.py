@@ -11,10 +11,11 @@ import torch
 from pydantic import BaseModel, Field, PositiveFloat, PositiveInt
 
 from posefix import skeletons
-from posefix.io.dataset import dataset_of, find_root
+from posefix.errors import PosefixInputError
+from posefix.io.dataset import dataset_of, find_root, windows as cut_windows
 from posefix.models.forecaster import ForecasterConfig, train_forecaster
 from posefix.train.progress import TrainingProgress
-from posefix.train.windows import training_windows
+from posefix.train.windows import training_windows, validation_sequences
 
 
 class TrainForecasterConfig(BaseModel):
@@ -32,6 +33,9 @@ class TrainForecasterConfig(BaseModel):
     velocity_weight: float = Field(0.0, ge=0, description="weight of the frame-to-frame motion error in the loss")
     horizon_power: float = Field(0.0, ge=0, description="future frame h weighs h ** -horizon_power in the loss")
     ema: float = Field(0.0, ge=0, lt=1, description="decay of the weights' moving average the model keeps (0: none)")
+    check_every: int = Field(0, ge=0, description="score the weights on the validation split every this many steps and "
+                             "keep the best (0: keep the last)")
+    validation_stride: PositiveInt = Field(10, description="frames between the validation windows scored")
     seed: int = 0
     threads: int | None = None
 
@@ -46,6 +50,14 @@ def run(config: TrainForecasterConfig, progress: bool = True) -> Path:
                                stride=config.stride,
                                phases=config.phases, skeleton=config.skeleton)
     model_config = ForecasterConfig(skeleton=config.skeleton, width=config.width, depth=config.depth)
+    validation, described, checks = None, None, []
+    if config.check_every:
+        found = validation_sequences(config.data, config.skeleton, model_config.fps)
+        if found is None:
+            raise PosefixInputError(f"{config.skeleton} has no validation split to choose the step count on; "
+                                    "set check_every to 0")
+        sequences, described = found
+        validation = cut_windows(sequences, model_config.observed + model_config.future, config.validation_stride)
     log = open(out / "train.log", "a")
     bar = TrainingProgress(config.iterations, enabled=progress, unit=" mm")
 
@@ -55,9 +67,15 @@ def run(config: TrainForecasterConfig, progress: bool = True) -> Path:
             log.write(json.dumps({"step": step + 1, "loss_mm": loss, "elapsed_s": time.time() - started}) + "\n")
             log.flush()
 
+    def on_check(step: int, error: float) -> None:
+        checks.append({"step": step, "error_mm": round(error, 3)})
+        log.write(json.dumps({"step": step, "validation_error_mm": error, "elapsed_s": time.time() - started}) + "\n")
+        log.flush()
+
     model = train_forecaster(windows, model_config, iterations=config.iterations, batch_size=config.batch_size, lr=config.lr,
                              seed=config.seed, mirror_perm=skeletons.get(config.skeleton).mirror_permutation(),
-                             velocity_weight=config.velocity_weight, horizon_power=config.horizon_power, ema=config.ema, on_step=on_step)
+                             velocity_weight=config.velocity_weight, horizon_power=config.horizon_power, ema=config.ema,
+                             on_step=on_step, validation=validation, check_every=config.check_every, on_check=on_check)
     bar.close()
     log.close()
     model.config = model.config.model_copy(update={"training": {
@@ -65,6 +83,10 @@ def run(config: TrainForecasterConfig, progress: bool = True) -> Path:
                 f"{config.stride}{' (each read at every start within it)' if config.all_starts else ''}, phases {config.phases}, mirrored",
         "iterations": config.iterations, "batch_size": config.batch_size, "seed": config.seed,
         "velocity_weight": config.velocity_weight, "horizon_power": config.horizon_power, "ema": config.ema,
+        **({"step_choice": {"how": f"mean per-joint error over the 25 future frames of {len(validation)} windows of "
+                                  f"{described} (stride {config.validation_stride}); the lowest kept",
+                           "checks": checks, "chosen_step": min(checks, key=lambda c: c["error_mm"])["step"]}}
+           if checks else {}),
         "wall_time_s": round(time.time() - started, 1), "machine": f"{platform.machine()}, {torch.get_num_threads()} threads, cpu",
     }})
     return model.save_pretrained(out / "final")
