@@ -849,6 +849,37 @@ def train_end_correction_command(
     console.print(f"wrote {final}")
 
 
+@train_app.command("gap-blend")
+def train_gap_blend_command(
+    repairer: str = typer.Option("cmu25", help="The Repairer to blend (name or folder); a blend it already has is "
+                                 "replaced."),
+    out: Path = typer.Option(Path("runs/repairer-blend"), help="Folder for the Repairer with its blend."),
+    data: Optional[Path] = typer.Option(None, help="The data set's folder (default: posefix.io.dataset.find_root)."),
+    hold_out: Optional[list[str]] = typer.Option(None, help="Train-split file to fit on where the data set has no "
+                                                 "validation split (repeat the option); default: the files the "
+                                                 "Repairer held out of its own training."),
+    train_split: bool = typer.Option(False, "--train-split", help="Fit on the whole train split: for a Repairer "
+                                     "that held nothing out (the record says its network fitted those files)."),
+    stride: int = typer.Option(2, min=1, help="Frames between the validation windows."),
+    draws: int = typer.Option(4, min=1, help="Masks drawn per window."),
+    seed: int = typer.Option(0, min=0, max=SEED_MAX, help="Seed of the masks and samples."),
+    threads: Optional[int] = typer.Option(None, help="Torch threads."),
+):
+    """Fit the share of the network's repair kept over linear interpolation, by joint and gap (closed form).
+
+    The Repairer repairs validation windows (Human3.6M: S11; CMU: train files held out) under the exact
+    benchmark patterns and blocks that hide whole limbs for any length; for each joint, gap position (inside,
+    at an end), fraction of the body seen and span, the share with the lowest mean error is kept. About a
+    minute on 2 cores.
+    """
+    from posefix.train.gap_blend import FitGapBlendConfig, fit_gap_blend
+
+    config = FitGapBlendConfig(model=repairer, out=str(out), data=str(data) if data else None, held_out=hold_out,
+                               train_split=train_split, stride=stride, draws=draws, seed=seed, threads=threads)
+    final = fit_gap_blend(config)
+    console.print(f"wrote {final}")
+
+
 @train_app.command("refiner")
 def train_refiner_command(
     data: Optional[Path] = typer.Option(None, help="CMU-Mocap folder with train/ (default ../shared/data/cmu_mocap)."),

@@ -20,7 +20,7 @@ FILES = ("walking/walking_1", "walking/walking_5", "jumping/jumping_1", "soccer/
 QUICK = {
     "cmu25-repairer": ["*.iterations=3", 'repairer.held_out=["walking/walking_5"]', "repairer.speeds=[1.0]",
                        "repairer.depth=1", "repairer.width=32", "sampler.windows=4", "sampler.samplers=[[1,1],[2,2]]",
-                       "end-correction.speeds=[1.0]", "end-correction.stride=25", "end-correction.phases=[0.0]",
+                       "gap-blend.stride=25", "gap-blend.draws=1", "end-correction.speeds=[1.0]", "end-correction.stride=25", "end-correction.phases=[0.0]",
                        "uncertainty.stride=25", 'uncertainty.patterns=["random-joints-0.4","gauss-25"]', "uncertainty.min_count=5"],
     "cmu25-mlp": ["forecaster.iterations=3", "forecaster.width=32", "forecaster.depth=1"],
     "cmu25-refiner": ["refiner.iterations=2", "refiner.strength_windows=4", "refiner.strengths=[0.5,1.0]"],
@@ -106,6 +106,8 @@ def test_repairer_recipe_chains_its_stages(few_files, tmp_path):
     assert training["held_out"] == ["walking/walking_5"]
     assert "held out of training" in training["sampler_choice"]["how"]  # chosen on the held-out file
     assert model.end_correction is not None and training["end_correction"]["held_out"] == ["walking/walking_5"]
+    assert model.config.gap_blend is not None and training["gap_blend"]["held_out"] == ["walking/walking_5"]
+    assert "1 train-split files held out" in training["gap_blend"]["fitted_on"]
     calibration = model.config.uncertainty
     assert set(calibration.held_out_coverage) == {"random-joints-0.4", "gauss-25"}
     assert "held out of training" in calibration.fitted_on

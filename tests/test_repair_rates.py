@@ -6,6 +6,7 @@ Real CMU motion from a train-split file read at each rate (cmu25, mm).
 import numpy as np
 import pytest
 
+from posefix import skeletons
 from posefix.baselines import LinearInterpolation
 from posefix.io import read_expmap
 from posefix.metrics import r_ade
@@ -52,12 +53,21 @@ def long_block(clean, fps):
     return mask
 
 
-@pytest.mark.parametrize("fps", RATES)
-@pytest.mark.parametrize("pattern", ["every-other-frame", "alternating-halves", "long-block"])
+def both_arms(clean, fps):
+    mask = np.ones(clean.shape[:2], bool)
+    arms = skeletons.get("cmu25").limbs(["left_arm", "right_arm"])
+    for start in (1.0, 3.2):  # 0.8 s inside the sequence and 0.8 s up to its last frame
+        mask[int(start * fps): int((start + 0.8) * fps)][:, arms] = False
+    return mask
+
+
+@pytest.mark.parametrize("fps", RATES + [25])
+@pytest.mark.parametrize("pattern", ["every-other-frame", "alternating-halves", "long-block", "both-arms"])
 def test_any_rate_is_never_far_behind_linear_interpolation(repairer, motion, fps, pattern):
     clean = motion[fps]
-    mask = {"every-other-frame": every_other_frame, "alternating-halves": alternating_halves}.get(
-        pattern, lambda c: long_block(c, fps))(clean)
+    masks = {"every-other-frame": every_other_frame, "alternating-halves": alternating_halves,
+             "long-block": lambda c: long_block(c, fps), "both-arms": lambda c: both_arms(c, fps)}
+    mask = masks[pattern](clean)
     ours, linear = errors(repairer, clean, mask, fps)
     assert ours <= 1.1 * linear, f"{pattern} at {fps} fps: {ours:.2f} mm against linear {linear:.2f}"
 

@@ -29,6 +29,7 @@ from posefix.models.base import PretrainedModel
 from posefix.models.calibration import UncertaintyCalibration, noise_level
 from posefix.models.conditional import ConditionalDenoiser, DiffusionModelConfig
 from posefix.models.end_correction import EndCorrection, EndCorrectionConfig
+from posefix.models.gap_blend import GapBlendConfig
 from posefix.rigid import SWEEPS, RigidLengths, enforce_rigid_lengths, guess_on_rigid_lengths, measured_lengths, spheres_hold
 from posefix.skeletons import LIMBS
 from posefix.smoothing import SavitzkyGolay
@@ -70,6 +71,8 @@ INFERENCE_STEPS = {
     "rigid-guess": "the first guess of the missing joints is moved onto the rigid lengths",
     "span-scaling": "the diffused correction is scaled by the size expected for its gap's span",
     "unseen-joint-interpolation": "a joint a window never sees is interpolated across the whole gap",
+    "gap-blend": "of exact input, the missing joints keep a fitted share of the network's departure from linear "
+                 "interpolation, by joint and gap length (posefix.models.gap_blend)",
     "rigid-projection": "the repaired joints are moved onto the skeleton's rigid lengths",
     "end-correction": "the fitted linear correction of the missing joints in the last frames",
     "calibrated-uncertainty": "the reported uncertainty is the calibrated radius, not the samples' spread",
@@ -133,6 +136,9 @@ class RepairerConfig(DiffusionModelConfig):
                                  "switch it off (`posefix bench --task repair --ablate` scores each)")
     uncertainty: UncertaintyCalibration | None = Field(None, description="the reported uncertainty is this calibrated "
                                                        "radius (posefix.models.calibration); None: the samples' spread")
+    gap_blend: GapBlendConfig | None = Field(None, description="the share of the network's repair kept over linear "
+                                             "interpolation by joint and gap length, fitted on held-out motion "
+                                             "(posefix.models.gap_blend); None: all of it")
     end_correction: EndCorrectionConfig | None = Field(None, description="a linear correction of the missing joints in "
                                                        "the last frames of a repair at the model's rate, fitted on the "
                                                        "model's own repairs (posefix.models.end_correction); None: none")
@@ -211,6 +217,7 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         idle = {"mirroring": not c.occluded_limbs or both_sides, "edge-continuation": c.edge_decay is None,
                 "rigid-guess": not c.rigid_guess or c.rigid is None, "rigid-projection": c.rigid is None,
                 "stretch-noise-detection": c.rigid is None, "end-correction": self.end_correction is None,
+                "gap-blend": c.gap_blend is None,
                 "calibrated-uncertainty": c.uncertainty is None}
         runtime = {BODY_FRAME_STEP: self.in_pelvis_frame and self.body_frame, SMOOTHING_STEP: self.temporal_smoothing}
         return [step for step in run_order(c.inference, [s for s, on in runtime.items() if on]) if not idle.get(step, False)]
@@ -517,6 +524,11 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
             conf = None if conf is None else trust
         draws = self._repair_sequences(values, known, trust, noisy, fps, steps, samples, generator)  # (S, B, T, J, 3)
         repaired = draws.mean(axis=0)
+        exact_input = ~noisy
+        if self.config.gap_blend is not None and self.runs("gap-blend") and exact_input.any():
+            shift = self.config.gap_blend.shift(repaired[exact_input], values[exact_input], known[exact_input], fps)
+            repaired[exact_input] += shift
+            draws[:, exact_input] += shift[None]  # every sample moves with the mean: the spread is unchanged
         if self.temporal_smoothing and denoised.any():
             # The network's repair is smoothed before observations are blended in by their confidence.
             window = 2 * max(1, round(SMOOTHING_HALF_SECONDS * fps)) + 1
@@ -541,7 +553,6 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
                                               spheres=spheres | stretched[:, None], iterations=self.rigid_sweeps)
             draws += (projected - repaired)[None]  # every sample moves with the mean: the spread is unchanged
             repaired = projected
-        exact_input = ~noisy
         if (self.end_correction is not None and self.runs("end-correction") and fps == self.config.fps and exact_input.any()
                 and len(repaired[0]) >= self.end_correction.config.context):
             # Fitted on exact observations 1/fps apart; a noisy sequence or another rate keeps its repair.

@@ -52,6 +52,7 @@ def _tasks() -> dict[str, Task]:
     from posefix.train.calibration import CalibrateUncertaintyConfig, calibrate_uncertainty
     from posefix.train.end_correction import FitEndCorrectionConfig, fit_repairer_end_correction
     from posefix.train.forecaster import TrainForecasterConfig
+    from posefix.train.gap_blend import FitGapBlendConfig, fit_gap_blend
     from posefix.train.forecaster import run as train_forecaster
     from posefix.train.horizon_blend import FitHorizonBlendConfig, fit_horizon_blend
     from posefix.train.refiner import TrainRefinerConfig, train_refiner
@@ -64,6 +65,7 @@ def _tasks() -> dict[str, Task]:
         "choose-sampler": Task(ChooseSamplerConfig, lambda c, resume, progress: choose_sampler(c, progress=progress), True),
         "fit-end-correction": Task(FitEndCorrectionConfig,
                                    lambda c, resume, progress: fit_repairer_end_correction(c, progress=progress), True),
+        "fit-gap-blend": Task(FitGapBlendConfig, lambda c, resume, progress: fit_gap_blend(c, progress=progress), True),
         "calibrate-uncertainty": Task(CalibrateUncertaintyConfig,
                                       lambda c, resume, progress: calibrate_uncertainty(c, progress=progress), True),
         "train-refiner": Task(TrainRefinerConfig, lambda c, resume, progress: train_refiner(c, resume=resume, progress=progress)),
