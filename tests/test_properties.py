@@ -1,7 +1,7 @@
 """Property-based checks of the repair contract on real CMU motion (hypothesis; a fixed, bounded set of examples).
 
-Any length from 2 to 2000 frames, any of the usual rates, random masks with long blocks and alternating
-frames, confidences and noise: the shipped Repairer either answers or refuses with the project's own input
+Any length from 2 to 2000 frames, any of the usual rates, random masks with long blocks (of any joints or of
+whole limbs) and alternating frames, confidences and noise: the shipped Repairer either answers or refuses with the project's own input
 error; its answer is finite, of the input's shape, keeps observed joints exactly, and on exact observations
 is never more than 10% behind linear interpolation.
 """
@@ -11,11 +11,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from posefix import skeletons
 from posefix.baselines import LinearInterpolation
 from posefix.errors import PosefixInputError
 from posefix.io import read_expmap
 from posefix.metrics import r_ade
 from posefix.models import Repairer
+from posefix.skeletons import LIMBS
 
 RATES = [10, 24, 25, 30, 50, 60, 100, 120]
 SOURCE = "train/directing_traffic/directing_traffic_4.txt"  # 31 s: 2000 frames even at 100 fps
@@ -39,7 +41,7 @@ def cases(draw):
     frames = draw(st.integers(2, 2000))
     offset = draw(st.integers(0, 10_000))
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
-    kind = draw(st.sampled_from(["random", "block", "alternating", "mixed"]))
+    kind = draw(st.sampled_from(["random", "block", "limbs", "alternating", "mixed"]))
     return fps, frames, offset, rng, kind, draw(st.booleans()), draw(st.booleans())
 
 
@@ -53,6 +55,11 @@ def make_mask(rng, shape, kind):
             start, length = rng.integers(0, frames), rng.integers(1, max(2, frames))
             hidden = rng.random(joints) < rng.uniform(0.2, 1.0)
             mask[start:start + length, hidden] = False
+    if kind == "limbs":  # whole limbs (both arms, say) hidden for a block of any length
+        for _ in range(rng.integers(1, 3)):
+            start, length = rng.integers(0, frames), rng.integers(1, max(2, frames))
+            limbs = rng.choice(LIMBS, size=rng.integers(1, 4), replace=False)
+            mask[start:start + length, skeletons.get("cmu25").limbs(limbs)] = False
     if kind == "alternating":
         hidden = rng.random(joints) < 0.5
         mask[rng.integers(0, 2)::2, hidden] = False

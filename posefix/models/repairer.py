@@ -72,7 +72,7 @@ INFERENCE_STEPS = {
     "span-scaling": "the diffused correction is scaled by the size expected for its gap's span",
     "unseen-joint-interpolation": "a joint a window never sees is interpolated across the whole gap",
     "gap-blend": "of exact input, the missing joints keep a fitted share of the network's departure from linear "
-                 "interpolation, by joint and gap length (posefix.models.gap_blend)",
+                 "interpolation, by joint, gap position and span (posefix.models.gap_blend)",
     "rigid-projection": "the repaired joints are moved onto the skeleton's rigid lengths",
     "end-correction": "the fitted linear correction of the missing joints in the last frames",
     "calibrated-uncertainty": "the reported uncertainty is the calibrated radius, not the samples' spread",
@@ -137,8 +137,8 @@ class RepairerConfig(DiffusionModelConfig):
     uncertainty: UncertaintyCalibration | None = Field(None, description="the reported uncertainty is this calibrated "
                                                        "radius (posefix.models.calibration); None: the samples' spread")
     gap_blend: GapBlendConfig | None = Field(None, description="the share of the network's repair kept over linear "
-                                             "interpolation by joint and gap length, fitted on held-out motion "
-                                             "(posefix.models.gap_blend); None: all of it")
+                                             "interpolation by joint, gap position and span, fitted on the model's "
+                                             "own repairs (posefix.models.gap_blend); None: all of it")
     end_correction: EndCorrectionConfig | None = Field(None, description="a linear correction of the missing joints in "
                                                        "the last frames of a repair at the model's rate, fitted on the "
                                                        "model's own repairs (posefix.models.end_correction); None: none")

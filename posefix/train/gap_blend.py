@@ -5,9 +5,10 @@ repairs windows of the validation motion under drawn masks: the benchmark's exac
 blocks that hide whole limbs for any length up to the window. For every limb, gap position and span bin
 (posefix.models.gap_blend) the share of the network's departure from linear interpolation with the lowest
 mean error is kept, each limb's entries joined by ``prior_entries`` entries of the bin's mean error over all
-limbs (a limb seen rarely in a bin takes about the bin's share). Left out one action at a time on CMU's train
-files, shares by limb did as well as shares by joint (and knowing how much of the body a frame shows added
-nothing), so the fit has the fewer numbers.
+limbs (a limb seen rarely in a bin takes about the bin's share). Fitted on all but one action of CMU's train
+split and scored on that one, in turn, shares by limb did as well as shares by joint (78.93 against 78.95 mm,
+linear 85.92, network 81.63), and a bin for how much of the body a frame shows gained 0.1 mm, so the fit has the
+fewer numbers.
 """
 
 from __future__ import annotations
@@ -137,7 +138,8 @@ def fit_gap_blend(config: FitGapBlendConfig, *, progress: bool = True) -> Path:
     record = {
         "fitted_on": f"{len(clean)} windows of {described} ({base.config.window} frames, stride {config.stride}), "
                      f"{config.draws} masks each: the exact benchmark patterns and blocks hiding 1-4 limbs",
-        "held_out": list(held_out), "seed": config.seed, "entries_by_limb": dict(zip(LIMBS, counts.reshape(len(LIMBS), 2, len(edges)).tolist())),
+        "held_out": list(held_out), "seed": config.seed,
+        "entries_by_limb": dict(zip(LIMBS, counts.reshape(len(LIMBS), 2, len(edges)).tolist())),
         "error_mm": {"linear": round(float(np.linalg.norm(r, axis=-1).mean()), 3),
                      "network": round(float(np.linalg.norm(d - r, axis=-1).mean()), 3),
                      "blended": round(float(blended.mean()), 3),
