@@ -70,8 +70,8 @@ def test_the_shipped_h36m22_forecaster_beats_zero_and_constant_velocity_on_held_
         return float(torch.linalg.norm(prediction[:, frame - 1] - future[:, frame - 1], dim=-1).mean())
 
     ours = {frame: error(forecast, frame) for frame in (2, 10, 25)}  # 80, 400, 1000 ms
-    # Measured: 10.66 / 53.46 / 96.83 mm (zero velocity 23.93 / 88.83 / 125.81, constant velocity 13.94 / 128.47 / 356.10).
-    MEASURED = {2: 10.66, 10: 53.46, 25: 96.83}
+    # Measured: 10.48 / 52.26 / 94.60 mm (zero velocity 23.93 / 88.83 / 125.81, constant velocity 13.94 / 128.47 / 356.10).
+    MEASURED = {2: 10.48, 10: 52.26, 25: 94.60}
     for frame, value in ours.items():
         for name, baseline in baselines.items():
             assert value < 0.9 * error(baseline, frame), (frame, name, value)
