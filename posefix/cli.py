@@ -529,8 +529,10 @@ def bench(
     cameras: bool = typer.Option(False, "--cameras", help="With --task repair: also score every window seen from a random "
                                  "camera (one seeded random rotation a window), as 3D pose estimators report poses; rows "
                                  "named '(camera frame)'."),
-    rate: list[float] = typer.Option([25.0, 60.0, 120.0], help="With --task repair: also score the P1 windows read at "
-                                     "this frame rate (the same 2 s windows, more frames); repeat the option."),
+    rate: Optional[list[float]] = typer.Option(None, help="With --task repair: score the windows read at this frame "
+                                               "rate (the same seconds of motion, more or fewer frames); repeat the "
+                                               "option. Default: 25, 60 and 120 for cmu25@25fps; the protocol's own 25 "
+                                               "for the Human3.6M ones (50 is their recordings' rate)."),
     corruption: Optional[list[str]] = typer.Option(None, help="With repair/forecast/pipeline: only this corruption "
                                                    "(repeat the option; default: every benchmark pattern, see `posefix corrupt "
                                                    "--help`; leg-arm-mirrored and "
@@ -587,7 +589,6 @@ def bench(
         elif task == Task.repair:
             from posefix.bench.repair import run_repair_bench
 
-            from posefix.bench.protocols import p1_windows
             from posefix.validate import check_fps
 
             from posefix.smoothing import OneEuro, SavitzkyGolay
@@ -605,8 +606,9 @@ def bench(
                     raise PosefixInputError("--ablate switches off the inference steps of a Repairer; pass --model")
                 for step in repairer.active_steps():
                     methods[f"repairer without {step}"] = repairer.without(step)
-            # Other rates re-read the P1 recordings; the Human3.6M protocols are scored at their own rate only.
-            rates = list(dict.fromkeys(check_fps(r, "--rate") for r in rate)) if protocol == "cmu25@25fps" else [windows.fps]
+            # Other rates re-read the same windows from the recordings.
+            default_rates = [25.0, 60.0, 120.0] if protocol == "cmu25@25fps" else [windows.fps]
+            rates = list(dict.fromkeys(check_fps(r, "--rate") for r in (rate or default_rates)))
             # Seen from cameras: the ablation's rows other than the body frame's would repeat the protocol's own.
             turned = {name: stage for name, stage in methods.items()
                       if cameras and (" without " not in name or "body-frame" in name)}
@@ -619,7 +621,7 @@ def bench(
                                             steps=steps, seed=seed, on_progress=lambda: progress.advance(bar),
                                             suffix=" (camera frame)", denoise_only=smoothers)
             for fps in rates:
-                at_rate = windows if fps == windows.fps else p1_windows(data, task="repair", quick=quick, fps=fps)
+                at_rate = windows if fps == windows.fps else protocol_windows(protocol, data, task="repair", quick=quick, fps=fps)
                 records += run_repair_bench(at_rate, methods, patterns=patterns, samples=samples, steps=steps, seed=seed,
                                             on_progress=lambda: progress.advance(bar),
                                             suffix="" if fps == windows.fps else f" @ {fps:g} fps", denoise_only=smoothers)

@@ -56,3 +56,16 @@ def test_cmu_literature_windows_follow_the_papers_and_carry_the_published_pgbig_
     assert published["1000 ms"] == pytest.approx(np.mean([84.1, 125.6, 51.7, 99.9, 33.9, 65.7]))
     ours = {r.metric: r.value for r in records if r.method == "zero-velocity" and r.kind == "deployable"}
     assert ours["80 ms"] < ours["1000 ms"] and published["1000 ms"] < ours["1000 ms"]
+
+
+def test_speed_bench_sets_each_setting_beside_the_paper_network_with_as_many_samples(data_root):
+    from posefix.bench.speed import SPEEDUP, run_speed_bench
+    from posefix.models import Repairer
+
+    clean = p1_windows(data_root, task="repair", quick=True).windows[:4]
+    records = run_speed_bench(Repairer.from_pretrained("cmu25"), clean, settings=((1, 1),), repeats=1)
+    timed = {(r.method, r.metric): r for r in records}
+    ours = timed[("ddim 1 steps x 1 samples", "ms/window @ batch 1")]
+    reference = timed[("reference (paper network, ddpm 50 x 1)", "ms/window @ batch 1")]
+    speedup = timed[("ddim 1 steps x 1 samples", SPEEDUP)].value
+    assert speedup == pytest.approx(reference.value / ours.value) and speedup > 10

@@ -107,3 +107,15 @@ def test_setting_c_repair_table_sets_the_published_rows_beside(h36m_root, tmp_pa
     assert rows[("published: MT-GCN (DePOSit, ICRA 2023)", "random-joints-0.1")]["value"] == 8.6
     assert ("published: MT-GCN (DePOSit, ICRA 2023)", "leg-arm") not in rows  # nothing published for that pattern
     assert rows[("linear-interp", "random-joints-0.1")]["value"] == pytest.approx(3.1, abs=0.2)
+
+
+def test_setting_c_repair_windows_at_50_fps_are_the_same_seconds_with_every_frame(h36m_root):
+    from posefix.bench.protocols import protocol_windows
+
+    at_25 = protocol_windows("h36m17@25fps", h36m_root, task="repair", quick=True)
+    at_50 = protocol_windows("h36m17@25fps", h36m_root, task="repair", quick=True, fps=50.0)
+    assert at_50.windows.shape == (704, 50, 17, 3) and at_50.fps == 50.0 and at_50.observed == 50
+    assert at_50.protocol == "h36m17@25fps windows at 50 fps"
+    np.testing.assert_array_equal(at_50.windows[:, ::2], at_25.windows)  # the 25 Hz frames are every 2nd of the file's
+    with pytest.raises(PosefixInputError, match="--task repair"):
+        protocol_windows("h36m17@25fps", h36m_root, task="forecast", fps=50.0)

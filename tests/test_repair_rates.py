@@ -1,6 +1,7 @@
 """The shipped Repairer at any frame rate and length: no observation lost, never far behind linear interpolation.
 
-Real CMU motion from a train-split file read at each rate (cmu25, mm).
+Real CMU motion from a train-split file read at each rate (cmu25, mm); for a model that repairs in the pelvis frame,
+Human3.6M's validation subject (h36m17).
 """
 
 import numpy as np
@@ -11,6 +12,8 @@ from posefix.baselines import LinearInterpolation
 from posefix.io import read_expmap
 from posefix.metrics import r_ade
 from posefix.models import Repairer
+
+from conftest import unpack_h36m
 
 RATES = [10, 24, 30, 50, 60, 100, 120]
 
@@ -97,3 +100,20 @@ def test_short_sequences_with_a_missing_joint_at_any_rate(repairer, motion, fram
     assert np.isfinite(out).all()
     np.testing.assert_array_equal(out[mask], clean[mask])
     assert np.linalg.norm(out[-1, 7] - clean[-1, 7]) < 100.0
+
+
+@pytest.fixture(scope="module")
+def h36m17_motion(tmp_path_factory):
+    path = unpack_h36m(tmp_path_factory.mktemp("h36m"), "S11") / "S11" / "walking_1.txt"
+    return {fps: read_expmap(path, fps=fps, skeleton="h36m17", format="h36m").positions[: int(4 * fps)]
+            for fps in RATES + [25]}
+
+
+@pytest.mark.parametrize("fps", RATES + [25])
+def test_a_pelvis_frame_model_keeps_its_repair_at_any_rate(h36m17_motion, fps):
+    # Above 1.667 times the model's rate, short gaps are bridged and kept like observations: they must come back
+    # turned out of the pelvis frame, not be taken from the (missing) input.
+    clean = h36m17_motion[fps]
+    mask = np.random.default_rng(fps).random(clean.shape[:2]) > 0.2
+    ours, linear = errors(Repairer.from_pretrained("h36m17"), clean, mask, fps)
+    assert ours <= 1.1 * linear, f"random joints at {fps} fps: {ours:.2f} mm against linear {linear:.2f}"

@@ -66,7 +66,7 @@ def p1_windows(data=None, *, task: str, quick: bool = False, fps: float = 25.0) 
     return WindowSet(protocol, observed, future, fps, "cmu25", stack)
 
 
-def h36m_windows(data=None, *, protocol: str = "h36m22@25fps", quick: bool = False) -> WindowSet:
+def h36m_windows(data=None, *, protocol: str = "h36m22@25fps", quick: bool = False, fps: float = 25.0) -> WindowSet:
     """The literature's Human3.6M test windows (Setting-B ``h36m22@25fps``: 50 observed + 25 future frames on 22
     joints; Setting-C ``h36m17@25fps``: 25 + 25 on 17), as HRI's test loader draws them.
 
@@ -74,10 +74,14 @@ def h36m_windows(data=None, *, protocol: str = "h36m22@25fps", quick: bool = Fal
     with both sub-actions a fresh ``RandomState(1234567890)`` draws 128 times a start in each sub-action
     (``randint(16, n - 150)``, sub-action 1 first); a window starts at ``i + 50 - observed``. ``quick`` keeps
     every 4th window.
+
+    With another ``fps`` (repair only) the same windows, the same seconds of motion, are read at that rate (50: every
+    frame of the files), so a score at the recordings' own rate shows beside the protocol's.
     """
     from posefix.io.dataset import find_h36m_root, h36m_actions_with_both
 
     observed, skeleton = {"h36m22@25fps": (50, "h36m22"), "h36m17@25fps": (25, "h36m17")}[protocol]
+    scale = fps / 25.0  # frames at ``fps`` per protocol frame
     root = find_h36m_root(data)
     actions = h36m_actions_with_both(root, "S5")
     if not actions:
@@ -85,19 +89,23 @@ def h36m_windows(data=None, *, protocol: str = "h36m22@25fps", quick: bool = Fal
     keep = list(skeletons.get(skeleton).full_indices)
     full, groups = [], []
     for action in actions:
-        pair = [read_expmap(root / "S5" / f"{action}_{k}.txt", fps=25.0, skeleton="h36m32", format="h36m").positions
-                for k in (1, 2)]
+        paths = [root / "S5" / f"{action}_{k}.txt" for k in (1, 2)]
+        # The starts are drawn on the 25 Hz motion's lengths whatever rate the windows are read at.
+        lengths = [len(read_expmap(path, fps=25.0, skeleton="h36m32", format="h36m").positions) for path in paths]
+        pair = [read_expmap(path, fps=fps, skeleton="h36m32", format="h36m").positions for path in paths]
+        frames = round((observed + 25) * scale)
         rng = np.random.RandomState(1234567890)
         for _ in range(128):
-            for motion in pair:
-                start = rng.randint(16, len(motion) - 150) + 50 - observed
-                full.append(motion[start:start + observed + 25])
+            for motion, length in zip(pair, lengths):
+                start = round((rng.randint(16, length - 150) + 50 - observed) * scale)
+                full.append(motion[start:start + frames])
                 groups.append(action)
     full, groups = np.stack(full).astype(np.float32), np.array(groups)
     if quick:
         full, groups = full[::4], groups[::4]
-    return WindowSet(protocol, observed, 25, 25.0, skeleton, np.ascontiguousarray(full[:, :, keep]), groups, full,
-                     score_on_full=skeleton == "h36m22")
+    name = protocol if fps == 25.0 else f"{protocol} windows at {fps:g} fps"
+    return WindowSet(name, round(observed * scale), round(25 * scale), fps, skeleton, np.ascontiguousarray(full[:, :, keep]),
+                     groups, full, score_on_full=skeleton == "h36m22")
 
 
 CMU_LITERATURE_ACTIONS = ("basketball", "jumping", "running", "soccer", "walking", "washwindow")
@@ -125,19 +133,22 @@ def cmu_literature_windows(data=None, *, quick: bool = False) -> WindowSet:
                      horizon_fps=25.0, score_on_full=True)
 
 
-def protocol_windows(protocol: str, data=None, *, task: str, quick: bool = False) -> WindowSet:
+def protocol_windows(protocol: str, data=None, *, task: str, quick: bool = False, fps: float | None = None) -> WindowSet:
+    """The protocol's windows; ``fps`` (repair only, not cmu-literature) reads the same windows at another rate."""
     if protocol not in PROTOCOLS:
         raise PosefixInputError(f"unknown protocol {protocol!r}; available: {', '.join(PROTOCOLS)}")
     if protocol == "cmu-literature":
         if task == "repair":
             raise PosefixInputError("cmu-literature is a forecasting protocol; repair on cmu25@25fps or h36m17@25fps")
         return cmu_literature_windows(data, quick=quick)
+    if fps not in (None, 25.0) and task != "repair":
+        raise PosefixInputError(f"{protocol} forecasting windows are at 25 fps only; other rates are for --task repair")
     if protocol.startswith("h36m"):
-        windows = h36m_windows(data, protocol=protocol, quick=quick)
+        windows = h36m_windows(data, protocol=protocol, quick=quick, fps=fps or 25.0)
         if task == "repair":  # repair tasks use the observed frames only
             return replace(windows, future=0, windows=np.ascontiguousarray(windows.past), full=windows.full[:, : windows.observed])
         return windows
-    return p1_windows(data, task=task, quick=quick)
+    return p1_windows(data, task=task, quick=quick, fps=fps or 25.0)
 
 
 def protocol_mpjpe(windows: WindowSet, forecast: np.ndarray, horizons_ms=HORIZON_MS) -> dict[int, float]:

@@ -80,8 +80,9 @@ def published_repair_rows(protocol: str) -> list[tuple[str, str, dict[str, float
 
 
 # SmoothNet (Zeng et al., ECCV 2022), Human3.6M, on the estimates of the FCN 3D pose estimator: MPJPE (mm) and
-# acceleration error (mm per frame squared) before and after smoothing. Real estimator noise, not the benchmark's
-# ``estimator`` corruption: a reference for scale, not a like-for-like row.
+# acceleration error (mm per frame squared) before and after smoothing, on the 50 fps videos (set beside rows read at
+# 50 fps: an acceleration per frame squared at 25 fps is four times the same motion's at 50). Real estimator noise,
+# not the benchmark's ``estimator`` corruption: a reference for scale, not a like-for-like row.
 SMOOTHNET_H36M_FCN = {
     "FCN estimates (input)": {"MPJPE": 54.55, "acceleration error": 19.17},
     "SmoothNet on FCN": {"MPJPE": 52.72, "acceleration error": 1.03},
@@ -92,5 +93,5 @@ def published_denoise_rows(protocol: str) -> list[tuple[str, dict[str, float]]]:
     """(label, {metric: value}) published denoising rows for ``protocol``'s estimator pattern; none elsewhere."""
     if protocol != "h36m17@25fps":
         return []
-    return [(f"published: {name} (SmoothNet, other noise)", values)
+    return [(f"published: {name} (SmoothNet, 50 fps, other noise)", values)
             for name, values in SMOOTHNET_H36M_FCN.items()]

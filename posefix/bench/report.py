@@ -58,11 +58,9 @@ def forecast_tables(records: list[Record], timing_conditions=("clean", "leg-arm"
 
 def speed_tables(records: list[Record]) -> list[Table]:
     table = pivot_table(records, "repair speed (50-frame window, 2 threads)", rows="method", columns="metric")
-    reference = [r.value for r in records if r.method.startswith("reference")]
-    if reference:
-        table.caption = "reference / method at batch 1: " + ", ".join(
-            f"{r.method}: {reference[0] / r.value:.0f}x" for r in records
-            if r.metric == "ms/window @ batch 1" and not r.method.startswith("reference"))
+    if any(r.method.startswith("reference") for r in records):
+        table.caption = ("x faster: the reference's ms per window at batch 1 with as many samples, over the method's "
+                         "(measured in this run)")
     return [table]
 
 

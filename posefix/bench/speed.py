@@ -39,11 +39,14 @@ def run_speed_bench(repairer: Repairer, clean: np.ndarray, *, settings=DEFAULT_S
     records = []
     common = dict(corruption="random-joints-0.4", task="speed", n_windows=1)
     offered = repairer.offered_steps()  # a sampler the model does not answer for is not timed either
-    for steps, samples in [(steps, samples) for steps, samples in settings if steps in offered]:
+    timed = [(steps, samples) for steps, samples in settings if steps in offered]
+    at_batch_one = []  # (samples, seconds, label) of each setting
+    for steps, samples in timed:
         label = f"{'ddpm' if steps == repairer.config.diffusion_steps else 'ddim'} {steps} steps x {samples} samples"
         # Batch 1 is timed first: right after a repair of every window (large arrays) it reads several times slower.
         one = _time(lambda: repairer.repair(observed[0], mask[0], steps=steps, samples=samples, seed=0), repeats)
         records.append(Record(label, metric="ms/window @ batch 1", value=one * 1000, seconds=one, **common))
+        at_batch_one.append((samples, one, label))
         start = time.perf_counter()
         repaired = repairer.repair(all_observed, all_mask, steps=steps, samples=samples, seed=0).positions
         records.append(Record(label, metric="r-ADE (mm)", value=r_ade(repaired, clean, ~all_mask),
@@ -52,11 +55,21 @@ def run_speed_bench(repairer: Repairer, clean: np.ndarray, *, settings=DEFAULT_S
         records.append(Record(label, metric="windows/s @ batch 64", value=len(observed) / many, seconds=many,
                               **{**common, "n_windows": len(observed)}))
     if with_reference:
+        # The paper's network through the same repair at its own sampler (DDPM over all its steps), once for every
+        # sample count timed above: its repair is the mean of five samples, as the default here.
         reference = Repairer(repairer.config.model_copy(update={"network": reference_config(repairer.config.window, clean.shape[2]),
                                                             "trained_from_step": 0}))
-        ref = _time(lambda: reference.repair(observed[0], mask[0], steps=reference.config.diffusion_steps, samples=1, seed=0), 1)
-        records.append(Record("reference (paper network, ddpm 50 x 1)", metric="ms/window @ batch 1", value=ref * 1000, seconds=ref, **common))
+        steps = reference.config.diffusion_steps
+        for samples in sorted({samples for _, samples in timed}):
+            ref = _time(lambda: reference.repair(observed[0], mask[0], steps=steps, samples=samples, seed=0), 1)
+            records.append(Record(f"reference (paper network, ddpm {steps} x {samples})", metric="ms/window @ batch 1",
+                                  value=ref * 1000, seconds=ref, **common))
+            records += [Record(label, metric=SPEEDUP, value=ref / seconds, seconds=0.0, **common)
+                        for drawn, seconds, label in at_batch_one if drawn == samples]
     return records
+
+
+SPEEDUP = "x faster than the paper network, same samples"
 
 
 def run_forecast_speed_bench(windows: np.ndarray, *, tcd=None, refiner=None, predictors=None, repairer=None,

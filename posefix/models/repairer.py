@@ -564,7 +564,9 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
             repaired = from_pelvis_frame(repaired, rotations)
             for sample in draws:
                 sample[:] = from_pelvis_frame(sample, rotations)
-            kept = (keep >= 1)[None]  # observations kept exactly, not turned there and back
+            # Observations kept exactly, not turned there and back (bridged gaps are kept too, but have no
+            # observation to copy: they come back turned).
+            kept = ((keep[..., 0] >= 1) & observed)[None, ..., None]
             as_given = np.nan_to_num(original)[None]
             np.copyto(repaired, as_given[0], where=kept[0])
             np.copyto(draws, as_given, where=kept)
