@@ -116,7 +116,11 @@ def write_repairer_card(folder: Path, repair: list[dict], speed: list[dict] | No
     speed = speed or []
     default = f"ddim {config['default_steps']} steps x {config['default_samples']} samples"
     default_ms = next((r["value"] for r in speed if r["method"] == default and r["metric"] == "ms/window @ batch 1"), float("nan"))
-    reference_ms = next((r["value"] for r in speed if r["method"].startswith("reference")), float("nan"))
+    # The reference with as many samples as the default where the run timed it (older runs timed one sample only).
+    references = {r["method"]: r["value"] for r in speed if r["method"].startswith("reference")}
+    reference_label = next((label for label in references if label.endswith(f" x {config['default_samples']})")),
+                           next(iter(references), "reference"))
+    reference_ms = references.get(reference_label, float("nan"))
     training = config.get("training", {})
     net = config["network"]
     headline = (f"> r-ADE {value[('repairer', 'random-joints-0.4')]:.1f} mm at random-joints-0.4 (linear interpolation "
@@ -179,7 +183,7 @@ frame rates keep their repair. In-sample, the last-frame error of the missing jo
 
 2 CPU threads. r-ADE at random-joints-0.4 on all P1 test windows; the reference row is the seed
 paper's network (12 layers, 64 channels, one token per coordinate, DDPM 50 steps), random weights,
-timed in the same run: {reference_ms / default_ms:.0f}x slower than the default ({default}).
+timed in the same run: `{reference_label}` {reference_ms / default_ms:.0f}x slower than the default ({default}).
 
 {markdown_table(speed, 'method', 'metric')}
 """ if speed else ""
