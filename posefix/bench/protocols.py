@@ -91,8 +91,10 @@ def h36m_windows(data=None, *, protocol: str = "h36m22@25fps", quick: bool = Fal
     for action in actions:
         paths = [root / "S5" / f"{action}_{k}.txt" for k in (1, 2)]
         # The starts are drawn on the 25 Hz motion's lengths whatever rate the windows are read at.
-        lengths = [len(read_expmap(path, fps=25.0, skeleton="h36m32", format="h36m").positions) for path in paths]
-        pair = [read_expmap(path, fps=fps, skeleton="h36m32", format="h36m").positions for path in paths]
+        at_25 = [read_expmap(path, fps=25.0, skeleton="h36m32", format="h36m").positions for path in paths]
+        lengths = [len(motion) for motion in at_25]
+        pair = at_25 if fps == 25.0 else [read_expmap(path, fps=fps, skeleton="h36m32", format="h36m").positions
+                                          for path in paths]
         frames = round((observed + 25) * scale)
         rng = np.random.RandomState(1234567890)
         for _ in range(128):
