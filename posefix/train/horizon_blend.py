@@ -1,4 +1,5 @@
-"""Fit a Refiner's horizon blend on validation windows (never the test split).
+"""Fit a Refiner's horizon blend on validation windows (never the test split): the data set's validation split, or
+the train-split files the Refiner held out of its training.
 
 At each future frame the blend keeps a share of the Refiner's correction: the share, among evenly spaced
 ones from 0 to 1, whose worst error relative to the predictor alone, over the predictors fitted on, is
@@ -56,9 +57,11 @@ def fit_horizon_blend(config: FitHorizonBlendConfig, *, progress: bool = True) -
     start = time.time()
     source = Refiner.from_pretrained(config.model)
     base = source.without(BLEND_STEP)
-    found = validation_sequences(config.data, base.skeleton, base.fps)
+    found = validation_sequences(config.data, base.skeleton, base.fps, base.config.training.get("held_out", []))
     if found is None:
-        raise PosefixInputError(f"{base.skeleton} has no validation split to fit the blend on")
+        raise PosefixInputError(f"{base.skeleton} has no validation split and this Refiner held no train-split file out "
+                                "of its training; the blend is fitted on motion the Refiner has not fitted (train it "
+                                "with held_out files)")
     sequences, described = found
     observed, future = base.config.observed, base.config.future
     clean = windows(sequences, observed + future, config.stride)

@@ -45,6 +45,8 @@ class TrainRefinerConfig(LoopConfig):
     strengths: list[float] = Field([0.5, 0.7, 0.85, 1.0], description="default strengths to choose from, on train windows "
                                    "after training (empty: keep the default)")
     strength_windows: int = Field(192, description="train windows the strength search uses")
+    held_out: list[str] = Field([], description="train-split files left out of training (e.g. walking/walking_5), for "
+                                "a data set without a validation split to fit the horizon blend on")
 
 
 def _sources(config: TrainRefinerConfig) -> dict:
@@ -147,7 +149,8 @@ def train_refiner(config: TrainRefinerConfig, *, resume: bool = False, progress:
     torch.manual_seed(config.seed)
     started = time.time()
     windows = training_windows(find_root(config.data, config.skeleton, "train"), length=OBSERVED + FUTURE,
-                               stride=config.stride, phases=config.phases, skeleton=config.skeleton)
+                               stride=config.stride, phases=config.phases, skeleton=config.skeleton,
+                               held_out=config.held_out)
     sources = _sources(config)
     model = build_refiner(config, windows, sources)
     network = model.network.to(device)
@@ -169,7 +172,7 @@ def train_refiner(config: TrainRefinerConfig, *, resume: bool = False, progress:
             "forecasts": list(sources), "initialised_from": config.init,
             "iterations": config.iterations, "batch_size": config.batch_size * world, "processes": world,
             "wall_time_s": round(elapsed, 1), "machine": f"{platform.machine()}, {torch.get_num_threads()} threads, {device}",
-            "seed": config.seed,
+            "seed": config.seed, "held_out": list(config.held_out),
         }})
         if config.strengths:
             best, errors = choose_strength(model, windows, sources, config.strengths, np.random.default_rng(config.seed + 1),
