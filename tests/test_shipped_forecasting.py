@@ -43,6 +43,12 @@ def test_generic_refiner_improves_the_baselines_at_long_horizons(records, predic
         assert value(records, f"repairer + {predictor} + refiner", "leg-arm", ms) < value(records, f"repairer + {predictor}", "leg-arm", ms)
 
 
+@pytest.mark.parametrize("predictor", ["zero-velocity", "constant-velocity"])
+def test_the_horizon_blend_never_makes_a_predictor_worse(records, predictor):
+    for ms in HORIZON_MS:
+        assert value(records, f"{predictor} + refiner", "clean", ms) <= value(records, predictor, "clean", ms) + 0.05, ms
+
+
 def test_oracle_and_timing_rows_are_labelled(records):
     oracle = [r for r in records if "oracle" in r.method]
     assert oracle and all(r.kind == "oracle best-of-5" for r in oracle)

@@ -341,7 +341,9 @@ def _check_folder(folder: Path, resolved: dict, resume: bool, config_class: type
 
 
 def _wall_time(task: str, output: Path, started: float) -> float:
-    """A training task's own record (it counts the time before a resume too), else the time this call took."""
+    """The time this call took; for a training task at least its own record, which counts the time before a resume
+    too (but not what the task did after its training loop, e.g. a strength search)."""
+    took = time.time() - started
     if task.startswith("train-"):
-        return float(json.loads((output / CONFIG).read_text())["training"]["wall_time_s"])
-    return time.time() - started
+        return max(took, float(json.loads((output / CONFIG).read_text())["training"]["wall_time_s"]))
+    return took
