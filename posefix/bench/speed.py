@@ -20,8 +20,9 @@ from posefix.models.repairer import Repairer
 DEFAULT_SETTINGS = ((1, 1), (1, 5), (2, 1), (2, 5), (5, 1), (5, 5), (10, 5), (50, 1))  # (steps, samples); 50 steps = DDPM
 
 
-def _time(fn, repeats: int) -> float:
-    fn()  # warm-up
+def _time(fn, repeats: int, warm_up: bool = True) -> float:
+    if warm_up:
+        fn()
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
@@ -60,8 +61,10 @@ def run_speed_bench(repairer: Repairer, clean: np.ndarray, *, settings=DEFAULT_S
         reference = Repairer(repairer.config.model_copy(update={"network": reference_config(repairer.config.window, clean.shape[2]),
                                                             "trained_from_step": 0}))
         steps = reference.config.diffusion_steps
-        for samples in sorted({samples for _, samples in timed}):
-            ref = _time(lambda: reference.repair(observed[0], mask[0], steps=steps, samples=samples, seed=0), 1)
+        for i, samples in enumerate(sorted({samples for _, samples in timed})):
+            # One warm-up serves every sample count: a reference repair takes seconds (five samples, half a minute).
+            ref = _time(lambda: reference.repair(observed[0], mask[0], steps=steps, samples=samples, seed=0), 1,
+                        warm_up=i == 0)
             records.append(Record(f"reference (paper network, ddpm {steps} x {samples})", metric="ms/window @ batch 1",
                                   value=ref * 1000, seconds=ref, **common))
             records += [Record(label, metric=SPEEDUP, value=ref / seconds, seconds=0.0, **common)
