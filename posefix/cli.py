@@ -752,6 +752,8 @@ def train_repairer_command(
     device: str = typer.Option("cpu", help="cpu or cuda."),
     resume: bool = typer.Option(False, "--resume", help="Continue from OUT/checkpoint.safetensors."),
     threads: Optional[int] = typer.Option(None, help="Torch threads (default: torch's choice)."),
+    precision: str = typer.Option("float32", help="Arithmetic of the training forward pass: float32, or bfloat16 "
+                                  "(autocast; about half the time a step on CPUs with AMX/AVX512-BF16 and on GPUs)."),
     network: str = typer.Option("mixer", help="Denoiser design: mixer (joint tokens) or frames (frame tokens, attention)."),
     stride: int = typer.Option(2, help="Frames between training windows."),
     phase: list[float] = typer.Option([0.0, 0.2, 0.4, 0.6, 0.8], help="Resampling phase offsets (augmentation); repeat the option."),
@@ -790,7 +792,7 @@ def train_repairer_command(
 
     config = TrainConfig(data=str(data) if data else None, out=str(out), iterations=iterations, batch_size=batch_size,
                          lr=lr, width=width, depth=depth, seed=seed, device=device, threads=threads, network=network,
-                         stride=stride, phases=phase, speeds=speed, held_out=hold_out or [], checkpoint_every=checkpoint_every,
+                         precision=precision, stride=stride, phases=phase, speeds=speed, held_out=hold_out or [], checkpoint_every=checkpoint_every,
                          window=window, future_frames=future_frames, future_decay=future_decay, edge_decay=edge_decay, init=init,
                          balance_actions=balance_actions, warmup=warmup, end_weight=end_weight, velocity_weight=velocity_weight,
                          rigid_guess=rigid_guess, min_step=min_step, ema=ema, **({"patterns": tuple(pattern)} if pattern else {}))

@@ -20,6 +20,7 @@ import math
 
 import torch
 from pydantic import BaseModel, ConfigDict, Field
+import torch.nn.functional as F
 from torch import nn
 
 IN_CHANNELS = 8  # x_t (3) + guess (3) + mask (1) + confidence (1)
@@ -118,14 +119,21 @@ class MixerDenoiser(nn.Module):
 
 
 class _TemporalAttention(nn.Module):
-    """Self-attention across the frame tokens of (B, T, D)."""
+    """Self-attention across the frame tokens of (B, T, D); the weights are nn.MultiheadAttention's, the product is
+    written out: over a few dozen frames it equals the fused kernel, whose bfloat16 backward on CPU is several
+    times slower than the whole rest of a training step."""
 
     def __init__(self, width: int, heads: int):
         super().__init__()
         self.attention = nn.MultiheadAttention(width, heads, batch_first=True)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.attention(x, x, x, need_weights=False)[0]
+        a = self.attention
+        b, n, d = x.shape
+        heads = a.num_heads
+        q, k, v = F.linear(x, a.in_proj_weight, a.in_proj_bias).view(b, n, 3, heads, d // heads).permute(2, 0, 3, 1, 4)
+        weights = torch.softmax((q @ k.transpose(-1, -2)) * (d // heads) ** -0.5, dim=-1)
+        return a.out_proj((weights @ v).transpose(1, 2).reshape(b, n, d))
 
 
 class FrameDenoiser(nn.Module):

@@ -11,7 +11,7 @@ import math
 import os
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Literal
 
 import numpy as np
 import torch
@@ -47,6 +47,9 @@ class LoopConfig(BaseModel):
     checkpoint_every: PositiveInt = 500
     log_every: PositiveInt = 50
     threads: PositiveInt | None = None
+    precision: Literal["float32", "bfloat16"] = Field("float32", description="arithmetic of the forward pass in training "
+                                                      "(autocast; the weights and their updates stay float32): bfloat16 "
+                                                      "halves a step on CPUs with AMX or AVX512-BF16 and on GPUs")
 
 
 def distributed() -> tuple[int, int]:
@@ -93,7 +96,8 @@ def fit(network: torch.nn.Module, loss_fn: LossFn, settings: LoopConfig, out: Pa
         lr = settings.lr * warm * 0.5 * (1 + math.cos(math.pi * step / settings.iterations))
         for group in optimizer.param_groups:
             group["lr"] = lr
-        loss = loss_fn(model, rng, generator)
+        with torch.autocast(torch.device(settings.device).type, dtype=torch.bfloat16, enabled=settings.precision == "bfloat16"):
+            loss = loss_fn(model, rng, generator)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(network.parameters(), 1.0)
