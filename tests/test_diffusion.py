@@ -56,3 +56,13 @@ def test_a_grown_network_starts_out_computing_what_the_shallower_one_did():
     reference = reference_config().model_copy(update={"depth": 1})
     with pytest.raises(ValueError, match="only mixer and frames networks can be grown"):
         grow_depth(build_network(reference.model_copy(update={"depth": 2})), build_network(reference).state_dict())
+
+
+def test_the_frame_networks_attention_computes_multihead_attention():
+    from posefix.diffusion.networks import _TemporalAttention
+
+    torch.manual_seed(0)
+    block = _TemporalAttention(32, 4)
+    x = torch.randn(3, 25, 32)
+    expected = block.attention(x, x, x, need_weights=False)[0]
+    torch.testing.assert_close(block(x), expected, atol=1e-5, rtol=1e-4)

@@ -264,3 +264,24 @@ def test_forecaster_training_keeps_the_weights_that_score_best_on_validation():
     assert validation_error(model, held) == pytest.approx(min(error for _, error in checks), rel=1e-5)
     untrained = validation_error(train_forecaster(windows, ForecasterConfig(width=64, depth=1), iterations=1), held)
     assert min(error for _, error in checks) < 0.5 * untrained
+
+
+def test_bfloat16_training_computes_the_float32_loss_and_keeps_float32_weights(tmp_path, data_root):
+    from posefix.diffusion import CosineSchedule
+    from posefix.train.repairer import loss_on_batch
+    from posefix.train.windows import repair_batch, training_windows
+
+    config = TrainConfig(data=str(data_root), out=str(tmp_path / "run"), precision="bfloat16", **TINY)
+    model = Repairer.from_pretrained(train_repairer(config, progress=False))
+    assert model.config.training["precision"] == "bfloat16"
+    assert all(p.dtype == torch.float32 for p in model.network.parameters())
+    windows = training_windows(data_root, stride=50, phases=[0.0])[:16]
+    batch = repair_batch(windows, np.random.default_rng(0), "cmu25")
+    schedule = CosineSchedule(50)
+    losses = []
+    for half in (False, True):
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=half):
+            losses.append(float(loss_on_batch(model, model.network, batch, schedule, torch.Generator().manual_seed(0), "cpu")))
+    assert losses[1] == pytest.approx(losses[0], rel=0.02)
+    with pytest.raises(ValueError, match="precision"):
+        TrainConfig(precision="float16")
