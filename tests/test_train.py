@@ -281,7 +281,7 @@ def test_bfloat16_training_computes_the_float32_loss_and_keeps_float32_weights(t
     losses = []
     for half in (False, True):
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=half):
-            losses.append(float(loss_on_batch(model, model.network, batch, schedule, torch.Generator().manual_seed(0), "cpu")))
+            losses.append(float(loss_on_batch(model, model.network, batch, schedule, torch.Generator().manual_seed(0), "cpu").detach()))
     assert losses[1] == pytest.approx(losses[0], rel=0.02)
     with pytest.raises(ValueError, match="precision"):
         TrainConfig(precision="float16")

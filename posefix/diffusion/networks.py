@@ -3,11 +3,12 @@
 Inputs, per frame and joint: the noisy value ``x_t`` (3), the first guess
 (3, normalised), the observation mask (1) and the confidence (1).
 
-- ``MixerDenoiser`` (the shipped design): one token per joint holding its whole
-  trajectory. Each residual layer mixes along time within a joint's token
-  (temporal) and then across joints (spatial), both as MLPs, each modulated by
-  the diffusion step. Attention over many short sequences is slow on a CPU;
-  these matrix products are not.
+- ``FrameDenoiser`` (the shipped Repairers and Refiners): one token per frame
+  holding every joint. Each residual layer attends across the frames
+  (temporal) and then mixes the joints with an MLP (spatial), each modulated
+  by the diffusion step; a few dozen frame tokens keep attention cheap.
+- ``MixerDenoiser``: one token per joint holding its whole trajectory, mixed
+  along time within a joint's token and then across joints, both as MLPs.
 - ``ReferenceDenoiser``: the seed paper's network (one token per coordinate and
   frame, residual layers of a temporal then a spatial transformer), kept to
   time it beside the shipped design.
@@ -30,12 +31,12 @@ STEP_DIM = 128  # size of the diffusion-step embedding that modulates every laye
 class NetworkConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    kind: str = Field("mixer", description="'mixer' (shipped) or 'reference' (the paper's network)")
+    kind: str = Field("mixer", description="'frames' (shipped), 'mixer', or 'reference' (the paper's network)")
     frames: int = Field(50, ge=1)
     joints: int = Field(25, ge=1)
     width: int = Field(256, ge=1)
     depth: int = Field(8, ge=1)
-    heads: int = Field(8, ge=1)  # reference only
+    heads: int = Field(8, ge=1)  # attention heads (frames, reference)
     expansion: int = Field(2, ge=1)
 
 
@@ -228,7 +229,7 @@ def build_network(config: NetworkConfig) -> nn.Module:
         return FrameDenoiser(config)
     if config.kind == "reference":
         return ReferenceDenoiser(config)
-    raise ValueError(f"unknown network kind {config.kind!r}; choose 'mixer' or 'reference'")
+    raise ValueError(f"unknown network kind {config.kind!r}; choose 'frames', 'mixer' or 'reference'")
 
 
 def reference_config(frames: int = 50, joints: int = 25) -> NetworkConfig:
