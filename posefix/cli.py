@@ -513,8 +513,9 @@ def bench(
                                         "for the protocol's skeleton, if any; 'none' for baselines only)."),
     compare: Optional[list[str]] = typer.Option(None, help="With --task repair: another Repairer (name or folder) scored "
                                                 "in the same run, its rows named 'repairer NAME'; repeat the option."),
-    ablate: bool = typer.Option(False, "--ablate", help="With --task repair: also score the Repairer with each of its "
-                                "inference steps switched off in turn (one row a step: what the step buys)."),
+    ablate: bool = typer.Option(False, "--ablate", help="With --task repair or pipeline: also score the Repairer with each "
+                                "of its inference steps switched off in turn (one row a step: what the step buys; "
+                                "pipeline: the forecast from each such repair)."),
     refiner: Optional[str] = typer.Option(None, help="With forecast/pipeline: the Refiner behind each predictor (default: "
                                           "the shipped one for the skeleton, if any; 'none' to skip)."),
     tcd: Optional[str] = typer.Option(None, help="With --task forecast: the TCD forecaster to evaluate (default: the "
@@ -601,11 +602,7 @@ def bench(
                 methods["repairer"] = repairer
             for other in compare or ():
                 methods[f"repairer {other}"] = _repair_stage(RepairMethod.repairer, other)
-            if ablate:
-                if repairer is None:
-                    raise PosefixInputError("--ablate switches off the inference steps of a Repairer; pass --model")
-                for step in repairer.active_steps():
-                    methods[f"repairer without {step}"] = repairer.without(step)
+            methods.update(_ablated(repairer) if ablate else {})
             # Other rates re-read the same windows from the recordings.
             default_rates = [25.0, 60.0, 120.0] if protocol == "cmu25@25fps" else [windows.fps]
             rates = list(dict.fromkeys(check_fps(r, "--rate") for r in (rate or default_rates)))
@@ -656,6 +653,8 @@ def bench(
                 repairs = {ZeroFill.name: ZeroFill(), "linear-interp": LinearInterpolation()}
             if repairer is not None:
                 repairs["repairer"] = repairer
+            if ablate and task == Task.pipeline:
+                repairs.update(_ablated(repairer))
             bar = progress.add_task("forecast", total=len(patterns) + 1)
             records = run_forecast_bench(windows, predictors, repairs, refiner=post, tcd=forecaster, patterns=patterns, seed=seed,
                                          on_progress=lambda: progress.advance(bar))
@@ -680,6 +679,13 @@ def bench(
     if json_path:
         write_json(records, json_path)
         console.print(f"wrote {len(records)} records to {json_path}")
+
+
+def _ablated(repairer) -> dict:
+    """The Repairer with each of its active inference steps switched off in turn, by row name."""
+    if repairer is None:
+        raise PosefixInputError("--ablate switches off the inference steps of a Repairer; pass --model")
+    return {f"repairer without {step}": repairer.without(step) for step in repairer.active_steps()}
 
 
 def _shipped_or(choice: str | None, kind: str, skeleton: str, fps: float) -> str:

@@ -143,3 +143,16 @@ def test_a_denoised_repair_is_smoothed_in_time_and_kept_observations_are_not(shi
     assert np.abs(smoothed - clean).mean() < 1.05 * np.abs(rough - clean).mean()
     # Without denoise the noisy observations are kept as given, and nothing beside them is smoothed.
     np.testing.assert_array_equal(shipped.repair(noisy, mask, seed=0).positions, plain.repair(noisy, mask, seed=0).positions)
+
+
+def test_pipeline_bench_ablate_forecasts_from_each_ablated_repair(shipped, data_root, tmp_path):
+    out = tmp_path / "pipeline.json"
+    result = CliRunner().invoke(app, ["bench", "--task", "pipeline", "--quick", "--ablate", "--corruption", "leg-arm",
+                                      "--predictor", "mlp", "--refiner", "none", "--data", str(data_root),
+                                      "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    records = [r for r in json.loads(out.read_text()) if r["metric"] == "80 ms" and r["corruption"] == "leg-arm"]
+    mpjpe = {r["method"]: r["value"] for r in records}
+    assert {f"repairer without {step} + mlp" for step in shipped.active_steps()} <= set(mpjpe)
+    # Without the span's scale the gaps' corrections are far off, and so is the last frame a forecast starts from.
+    assert mpjpe["repairer + mlp"] < 0.95 * mpjpe["repairer without span-scaling + mlp"]
