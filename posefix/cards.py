@@ -100,9 +100,11 @@ def _limits_section(limits: tuple[str, ...]) -> str:
 
 
 def write_repairer_card(folder: Path, repair: list[dict], speed: list[dict] | None = None, mirrored: list[dict] | None = None,
-                        limits: tuple[str, ...] = (), ablation_run: list[dict] | None = None) -> Path:
+                        limits: tuple[str, ...] = (), ablation_run: list[dict] | None = None,
+                        pipeline_ablation: list[dict] | None = None) -> Path:
     """CARD.md of a Repairer folder from its config, its provenance and the benchmark's records. ``ablation_run``: the
-    records of a separate `--ablate` run (e.g. on the quick subset), scored against its own full-model rows."""
+    records of a separate `--ablate` run (e.g. on the quick subset), scored against its own full-model rows;
+    ``pipeline_ablation``: those of `posefix bench --task pipeline --ablate` (the forecast at 80 ms from each repair)."""
     config = json.loads((folder / "config.json").read_text())
     source = ablation_run if ablation_run is not None else repair
     ablation = [r for r in source if r["metric"] == "r-ADE" and " without " in r["method"] and r["kind"] == "deployable"]
@@ -206,6 +208,16 @@ r-ADE (mm), deployable, with one step switched off at a time (a step that cannot
 on {baseline[0]['n_windows'] if baseline else '?'} windows:
 
 {markdown_table(baseline + ablation, 'method', 'corruption')}
+"""
+    forecasts = [r for r in pipeline_ablation or [] if r["metric"] == "80 ms" and r["kind"] == "deployable"
+                 and r["method"].startswith("repairer") and r["corruption"] != "clean"]
+    if forecasts:
+        predictor = forecasts[0]["method"].rsplit(" + ", 1)[-1]
+        ablation_text += f"""
+The forecast that reads each repair (`posefix bench --task pipeline --ablate --predictor {predictor}`), MPJPE (mm) at
+80 ms, on {forecasts[0]['n_windows']} windows:
+
+{markdown_table(forecasts, 'method', 'corruption')}
 """
     uncertainty_text = ""
     within = [r for r in repair if r["metric"] == "within uncertainty" and r["method"] == "repairer"]

@@ -983,6 +983,8 @@ def card(
     limit: Optional[list[str]] = typer.Option(None, help="A known limit, in one sentence (repeat the option)."),
     ablation: Optional[Path] = typer.Option(None, help="Records of a separate `posefix bench --task repair --ablate` run "
                                             "(e.g. --quick); default: the ablation rows of --repair, if any."),
+    pipeline_ablation: Optional[Path] = typer.Option(None, help="Records of `posefix bench --task pipeline --ablate` "
+                                                     "(a Repairer's card: the 80 ms forecast from each ablated repair)."),
 ):
     """Write a model's CARD.md from its config, its provenance and the benchmark's JSON records."""
     from posefix.cards import write_forecast_card, write_repairer_card
@@ -1002,7 +1004,7 @@ def card(
         raise PosefixInputError(f"a {kind}'s card is written from benchmark records: pass {option} FILE")
     records = {}
     for name, path in (("repair", repair), ("forecast", forecast), ("speed", speed), ("mirrored", mirrored),
-                       ("ablation", ablation)):
+                       ("ablation", ablation), ("pipeline", pipeline_ablation)):
         if path is not None:
             try:
                 records[name] = json.loads(path.read_text())
@@ -1015,7 +1017,7 @@ def card(
             raise PosefixInputError(f"{forecast}: {exc}") from None
     else:
         written = write_repairer_card(folder, records["repair"], records.get("speed"), records.get("mirrored"),
-                                      tuple(limit or ()), records.get("ablation"))
+                                      tuple(limit or ()), records.get("ablation"), records.get("pipeline"))
     console.print(f"wrote {written}")
 
 

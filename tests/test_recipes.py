@@ -183,9 +183,15 @@ def test_card_is_written_from_provenance_and_records(few_files, tmp_path):
                record("savitzky-golay (7, 2) (denoise)", "MPJPE", 45.0, "estimator"),
                record("repairer (denoise)", "acceleration error", 3.2, "estimator")]
     (tmp_path / "repair.json").write_text(json.dumps(records))
-    result = CliRunner().invoke(app, ["card", str(final), "--repair", str(tmp_path / "repair.json")])
+    forecasts = [dict(record(method, "80 ms", value, "leg-arm"), task="pipeline")
+                 for method, value in (("repairer + mlp", 13.6), ("repairer without span-scaling + mlp", 17.2),
+                                       ("linear-interp + mlp", 19.0))]
+    (tmp_path / "pipeline.json").write_text(json.dumps(forecasts))
+    result = CliRunner().invoke(app, ["card", str(final), "--repair", str(tmp_path / "repair.json"),
+                                      "--pipeline-ablation", str(tmp_path / "pipeline.json")])
     assert result.exit_code == 0, result.output
     card = (final / "CARD.md").read_text()
+    assert "| repairer without span-scaling + mlp | 17.2 |" in card and "linear-interp + mlp" not in card
     assert card.startswith("# cmu25-repairer\n\n> r-ADE 4.4 mm at random-joints-0.4 (linear interpolation 13.3, PCA 10.3)")
     assert "posefix train --recipe cmu25-repairer" in card and "*.iterations=3" in card  # the overrides are named
     assert "| repairer without rigid-projection | 4.9 |" in card
