@@ -228,8 +228,13 @@ The forecast that reads each repair (`posefix bench --task pipeline --ablate --p
         rows += [{"method": "test windows: fraction within", "corruption": r["corruption"], "value": r["value"]} for r in within]
         rows += [{"method": "test windows: rank correlation", "corruption": r["corruption"], "value": r["value"]}
                  for r in repair if r["metric"] == "uncertainty rank correlation" and r["method"] == "repairer"]
+        base = "the samples' spread (+ 1 mm)"
+        if calibration and (calibration.get("speed_exponent") or calibration.get("joint_scales")):
+            scales = calibration.get("joint_scales") or [1.0]
+            base = (f"(the samples' spread + 1 mm)^{calibration['spread_exponent']:.2f} x (1 + joint speed / 100 mm/s)^"
+                    f"{calibration.get('speed_exponent', 0.0):.2f} x a scale per joint ({min(scales):.2f}-{max(scales):.2f})")
         how = (f"the radius within which a repaired joint's true position lies with probability {calibration['coverage']:g}: "
-               "the samples' spread (+ 1 mm) times a factor by gap span and noise level, fitted on "
+               f"{base} times a factor by gap span and noise level, fitted on "
                f"{calibration['fitted_on']} (rank correlation with the error there {calibration['rank_correlation']})"
                if calibration else "the spread of the samples (not calibrated)")
         uncertainty_text = f"""

@@ -14,7 +14,7 @@ from posefix.errors import PosefixInputError
 from posefix.models.calibration import UncertaintyCalibration, noise_level
 from posefix.models.repairer import INFERENCE_STEPS, RepairerConfig
 from posefix.rigid import measured_lengths
-from posefix.train.calibration import fit_factors
+from posefix.train.calibration import fit_base, fit_factors
 
 
 @pytest.fixture(scope="module")
@@ -103,6 +103,29 @@ def test_fitted_factors_cover_the_stated_fraction_in_every_bin():
             cell = (level == low) & (span >= lo) & (span < hi)
             assert abs(inside[cell].mean() - 0.9) < 0.02
     assert factors[1][0] > factors[0][0] and factors[0][2] > factors[0][0]  # noisier and longer gaps get wider radii
+
+
+def test_the_fitted_base_finds_how_speed_and_joint_widen_errors_and_keeps_coverage_by_speed():
+    rng = np.random.default_rng(1)
+    n, joints = 30000, 5
+    span, level = rng.integers(1, 30, n).astype(float), np.full(n, 3.0)
+    spread, speed = rng.uniform(0.5, 3.0, n), rng.uniform(0.0, 2000.0, n)
+    joint = rng.integers(0, joints, n)
+    scales = np.array([1.0, 1.0, 2.0, 0.5, 1.0])
+    error = np.abs(rng.normal(0, 1, n)) * (1 + speed / 100) ** 0.5 * scales[joint] * (1 + 0.1 * span)
+    fitted = fit_base(error, spread, span, level, speed, joint, np.ones(n), joints, with_speed=True, per_joint=True)
+    assert fitted["speed_exponent"] == pytest.approx(0.5, abs=0.05) and abs(fitted["spread_exponent"]) < 0.05
+    assert fitted["joint_scales"][2] / fitted["joint_scales"][3] == pytest.approx(4.0, rel=0.1)
+    base = UncertaintyCalibration(span_edges=[1], noise_edges=[0.0], factors=[[1.0]], **fitted)
+    factors = fit_factors(error / base.base(spread, speed, joint), span, level, np.ones(n), [1, 10], [0.0], 0.9, 30)
+    calibration = base.model_copy(update={"span_edges": [1, 10], "factors": factors})
+    inside = error <= calibration.radius(spread, span, level, speed, joint)
+    for lo, hi in ((0, 200), (200, 800), (800, 2000)):
+        assert abs(inside[(speed >= lo) & (speed < hi)].mean() - 0.9) < 0.02  # slow and fast joints alike
+    # Neither asked for: the base is the spread + 1 mm, as calibrations fitted before these terms.
+    assert fit_base(error, spread, span, level, speed, joint, np.ones(n), joints, with_speed=False, per_joint=False) == {}
+    np.testing.assert_allclose(UncertaintyCalibration(span_edges=[1], noise_edges=[0.0], factors=[[2.0]]).radius(
+        spread, span, level, speed, joint), 2.0 * (spread + 1.0), rtol=1e-5)
 
 
 def test_a_calibrated_repairer_reports_the_radius(shipped, occluded):

@@ -196,6 +196,7 @@ def test_card_is_written_from_provenance_and_records(few_files, tmp_path):
     assert "posefix train --recipe cmu25-repairer" in card and "*.iterations=3" in card  # the overrides are named
     assert "| repairer without rigid-projection | 4.9 |" in card
     assert "| test windows: fraction within | 0.91 |" in card and "held-out train files (fitted there)" in card
+    assert "(1 + joint speed / 100 mm/s)^" in card  # the recipe calibrates by speed and joint
     assert "| savitzky-golay (7, 2) (denoise) | 45.0 |" in card and "| repairer (denoise) | 3.2 |" in card
     assert "`posefix bench --protocol cmu25@25fps --task repair`, P1 test windows" in card
     assert "## Data licence" in card and "CMU Graphics Lab" in card

@@ -2,10 +2,11 @@
 
 The spread of a Repairer's samples ranks its errors but is far too small (its samples hardly differ). How
 much too small depends on how hard the gap is: its span (posefix.baselines.interpolation_span) and how
-noisy the sequence's observations are (``noise_level``). So the radius is the spread (plus 1 mm) times a
-factor looked up by those two, each factor the ``coverage`` quantile of error / (spread + 1 mm) over the
-repaired joints of that bin, fitted on train-split files the model never trained on
-(posefix.train.calibration).
+noisy the sequence's observations are (``noise_level``). So the radius is a base size times a factor looked
+up by those two, each factor the ``coverage`` quantile of error / base over the repaired joints of that bin,
+fitted on motion the model never trained on (posefix.train.calibration). The base is the spread plus 1 mm,
+or, fitted with it, a power of that times a power of how fast the repaired joint moves (fast joints are
+repaired worse) times a scale per joint (hands and feet worse than hips).
 """
 
 from __future__ import annotations
@@ -14,6 +15,14 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 SPREAD_FLOOR_MM = 1.0
+SPEED_UNIT_MM_S = 100.0  # the speed term of the base is (1 + speed / this) ** speed_exponent
+
+
+def joint_speed(positions: np.ndarray, fps: float) -> np.ndarray:
+    """(B, T, J, 3) mm -> (B, T, J) mm/s: how fast each joint moves (central differences, one-sided at the ends)."""
+    if positions.shape[1] < 2:
+        return np.zeros(positions.shape[:-1], np.float32)
+    return (np.linalg.norm(np.gradient(positions, axis=1), axis=-1) * fps).astype(np.float32)
 
 
 def noise_level(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -42,6 +51,9 @@ class UncertaintyCalibration(BaseModel):
     held_out_coverage: dict[str, float] = Field({}, description="fraction of repaired joints within the radius, by "
                                                 "pattern, on the windows it was fitted on")
     rank_correlation: float | None = Field(None, description="Spearman correlation of radius and error there")
+    spread_exponent: float = Field(1.0, description="the base is (spread + 1 mm) to this power ...")
+    speed_exponent: float = Field(0.0, description="... times (1 + speed / 100 mm/s) to this power ...")
+    joint_scales: list[float] | None = Field(None, description="... times this scale per joint (None: 1)")
 
     @model_validator(mode="after")
     def _shapes(self) -> UncertaintyCalibration:
@@ -49,9 +61,20 @@ class UncertaintyCalibration(BaseModel):
             raise ValueError("factors must have one row per noise bin and one column per span bin")
         return self
 
-    def radius(self, spread: np.ndarray, span: np.ndarray, level: np.ndarray) -> np.ndarray:
-        """Radius (mm) from the samples' spread (mm), the gap span (frames) and the sequence's noise level (mm),
-        all of one shape."""
+    def base(self, spread: np.ndarray, speed: np.ndarray | None = None, joint: np.ndarray | None = None) -> np.ndarray:
+        """The size the factors multiply: from the samples' spread (mm), the joint's speed (mm/s) and its index."""
+        size = (np.asarray(spread, np.float64) + SPREAD_FLOOR_MM) ** self.spread_exponent
+        if self.speed_exponent and speed is not None:
+            size = size * (1.0 + np.asarray(speed, np.float64) / SPEED_UNIT_MM_S) ** self.speed_exponent
+        if self.joint_scales is not None and joint is not None:
+            size = size * np.asarray(self.joint_scales, np.float64)[joint]
+        return size
+
+    def radius(self, spread: np.ndarray, span: np.ndarray, level: np.ndarray, speed: np.ndarray | None = None,
+               joint: np.ndarray | None = None) -> np.ndarray:
+        """Radius (mm) from the samples' spread (mm), the gap span (frames), the sequence's noise level (mm), and,
+        where the calibration uses them, the joint's speed (mm/s) and index; all of one shape (``joint`` may be
+        the joints' indices alone, broadcast along the last axis)."""
         column = np.clip(np.searchsorted(self.span_edges, span, side="right") - 1, 0, len(self.span_edges) - 1)
         row = np.clip(np.searchsorted(self.noise_edges, level, side="right") - 1, 0, len(self.noise_edges) - 1)
-        return (np.asarray(self.factors, np.float32)[row, column] * (spread + SPREAD_FLOOR_MM)).astype(np.float32)
+        return (np.asarray(self.factors, np.float64)[row, column] * self.base(spread, speed, joint)).astype(np.float32)

@@ -26,7 +26,7 @@ from posefix.diffusion import NetworkConfig, build_network, make_sampler
 from posefix.errors import PosefixInputError
 from posefix.io.dataset import dataset_of
 from posefix.models.base import PretrainedModel
-from posefix.models.calibration import UncertaintyCalibration, noise_level
+from posefix.models.calibration import UncertaintyCalibration, joint_speed, noise_level
 from posefix.models.conditional import ConditionalDenoiser, DiffusionModelConfig
 from posefix.models.end_correction import EndCorrection, EndCorrectionConfig
 from posefix.models.gap_blend import GapBlendConfig
@@ -576,9 +576,10 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         spread = _spread(draws)
         span = interpolation_span(known)
         level = np.broadcast_to(noise_level(values, known)[:, None, None], spread.shape)
-        features = (spread, span, level)
+        speed = joint_speed(repaired, fps)
+        features = (spread, span, level, speed)
         if self.config.uncertainty is not None and self.runs("calibrated-uncertainty"):
-            spread = self.config.uncertainty.radius(spread, span, level)
+            spread = self.config.uncertainty.radius(spread, span, level, speed, np.arange(spread.shape[-1]))
         spread = np.where(keep[..., 0] >= 1, 0.0, spread)  # joints kept exactly have no spread (not rounding noise)
         result = RepairResult(positions=repaired.astype(np.float32), uncertainty=spread.astype(np.float32),
                               samples=draws.astype(np.float32, copy=False))

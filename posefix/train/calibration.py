@@ -3,7 +3,9 @@ validation split, or the train-split files it held out.
 
 Every benchmark pattern corrupts windows of those files; the Repairer repairs them with its default
 sampler, and each factor of the radius (posefix.models.calibration) is the ``coverage`` quantile of the
-repaired joints' error / (spread + 1 mm) in its bin, each pattern weighed alike.
+repaired joints' error / base in its bin, each pattern weighed alike. With ``speed`` and ``per_joint``, the
+base's exponents and joint scales come first, from a least-squares fit of the log error on the log spread,
+log speed and joint (with log span and log noise level beside them, which the bins then take over).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from posefix.corrupt import PATTERNS, check_patterns
 from posefix.errors import PosefixInputError
 from posefix.io.dataset import windows
 from posefix.metrics import joint_errors
-from posefix.models.calibration import SPREAD_FLOOR_MM, UncertaintyCalibration
+from posefix.models.calibration import SPEED_UNIT_MM_S, SPREAD_FLOOR_MM, UncertaintyCalibration
 from posefix.models.repairer import Repairer
 from posefix.train.progress import TrainingProgress
 from posefix.train.windows import validation_sequences
@@ -39,6 +41,8 @@ class CalibrateUncertaintyConfig(BaseModel):
     noise_edges: list[float] = Field([0.0, 10.0, 50.0, 120.0], description="lower edges of the noise-level bins (mm, "
                                      "posefix.models.calibration.noise_level)")
     min_count: PositiveInt = Field(30, description="fewest repaired joints a bin is fitted on (else its row's factor)")
+    speed: bool = Field(False, description="widen the radius of fast-moving joints (an exponent fitted on the speed)")
+    per_joint: bool = Field(False, description="a scale per joint (hands and feet are repaired worse than hips)")
     seed: int = 0
     threads: PositiveInt | None = None
 
@@ -79,6 +83,30 @@ def fit_factors(ratio, span, level, weight, span_edges, noise_edges, q: float, m
     return factors
 
 
+def fit_base(error, spread, span, level, speed, joint, weight, joints: int, *, with_speed: bool,
+             per_joint: bool) -> dict:
+    """The base's spread and speed exponents and joint scales (UncertaintyCalibration fields): weighted least squares
+    of log(error + 0.1 mm) on log(spread + 1 mm), log(1 + speed / 100 mm/s) and the joint, with log(span + 1) and
+    log(noise level + 1) beside them so that those do not lend their effect to the others. Neither asked for: the
+    base stays the spread + 1 mm."""
+    if not (with_speed or per_joint):
+        return {}
+    columns = [np.ones_like(error), np.log(span + 1.0), np.log(level + 1.0), np.log(spread + SPREAD_FLOOR_MM)]
+    if with_speed:
+        columns.append(np.log1p(speed / SPEED_UNIT_MM_S))
+    if per_joint:
+        columns += [(joint == j).astype(np.float64) for j in range(1, joints)]
+    design = np.stack(columns, axis=1) * np.sqrt(weight)[:, None]
+    beta = np.linalg.lstsq(design, np.log(error + 0.1) * np.sqrt(weight), rcond=None)[0]
+    fitted = {"spread_exponent": round(float(beta[3]), 4)}
+    if with_speed:
+        fitted["speed_exponent"] = round(float(beta[4]), 4)
+    if per_joint:
+        offsets = np.concatenate([[0.0], beta[-(joints - 1):]])
+        fitted["joint_scales"] = [round(float(v), 4) for v in np.exp(offsets - offsets.mean())]
+    return fitted
+
+
 def calibrate_uncertainty(config: CalibrateUncertaintyConfig, *, progress: bool = True) -> Path:
     if config.threads:
         torch.set_num_threads(config.threads)
@@ -95,20 +123,26 @@ def calibrate_uncertainty(config: CalibrateUncertaintyConfig, *, progress: bool 
         result, features = raw._repair(observed, mask, seed=config.seed)
         missing = ~mask
         error = joint_errors(result.positions, clean)[missing]
-        per_pattern[pattern] = (error,) + tuple(f[missing] for f in features)  # error, spread, span, level
+        joint = np.broadcast_to(np.arange(mask.shape[-1]), mask.shape)[missing]
+        # error, spread, span, level, speed, joint
+        per_pattern[pattern] = (error,) + tuple(f[missing] for f in features) + (joint,)
         bar.update(1, float(error.mean()) if error.size else float("nan"))
     bar.close()
     parts = [p for p in per_pattern.values() if len(p[0])]
-    error, spread, span, level = (np.concatenate([p[k] for p in parts]).astype(np.float64) for k in range(4))
+    error, spread, span, level, speed, joint = (np.concatenate([p[k] for p in parts]).astype(np.float64) for k in range(6))
+    joint = joint.astype(int)
     weight = np.concatenate([np.full(len(p[0]), 1.0 / len(p[0])) for p in parts])  # every pattern counts alike
-    ratio = error / (spread + SPREAD_FLOOR_MM)
-    factors = fit_factors(ratio, span, level, weight, config.span_edges, config.noise_edges, config.coverage,
-                          config.min_count)
-    calibration = UncertaintyCalibration(coverage=config.coverage, span_edges=config.span_edges,
-                                         noise_edges=config.noise_edges, factors=factors)
-    coverage = {pattern: round(float((e <= calibration.radius(sp, sn, lv)).mean()), 3)
-                for pattern, (e, sp, sn, lv) in per_pattern.items() if len(e)}
-    rank = float(spearmanr(calibration.radius(spread, span, level), error)[0])
+    base = UncertaintyCalibration(span_edges=[1], noise_edges=[0.0], factors=[[1.0]],
+                                  **fit_base(error, spread, span, level, speed, joint, weight, mask.shape[-1],
+                                             with_speed=config.speed, per_joint=config.per_joint))
+    factors = fit_factors(error / base.base(spread, speed, joint), span, level, weight, config.span_edges,
+                          config.noise_edges, config.coverage, config.min_count)
+    calibration = base.model_copy(update={"coverage": config.coverage, "span_edges": config.span_edges,
+                                          "noise_edges": config.noise_edges, "factors": factors})
+    calibration = UncertaintyCalibration.model_validate(calibration.model_dump())
+    coverage = {pattern: round(float((e <= calibration.radius(sp, sn, lv, v, j)).mean()), 3)
+                for pattern, (e, sp, sn, lv, v, j) in per_pattern.items() if len(e)}
+    rank = float(spearmanr(calibration.radius(spread, span, level, speed, joint), error)[0])
     model.config = model.config.model_copy(update={"uncertainty": calibration.model_copy(update={
         "held_out_coverage": coverage, "rank_correlation": round(rank, 3),
         "fitted_on": f"{len(clean)} windows of {model.config.window} frames (stride {config.stride}) from "
