@@ -524,6 +524,9 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
             conf = None if conf is None else trust
         draws = self._repair_sequences(values, known, trust, noisy, fps, steps, samples, generator)  # (S, B, T, J, 3)
         repaired = draws.mean(axis=0)
+        # How fast the joints move in the network's repair, for the uncertainty (posefix.models.calibration); taken
+        # before the steps that move every sample alike, which leave the uncertainty as it is.
+        speed = joint_speed(repaired, fps)
         exact_input = ~noisy
         if self.config.gap_blend is not None and self.runs("gap-blend") and exact_input.any():
             shift = self.config.gap_blend.shift(repaired[exact_input], values[exact_input], known[exact_input], fps)
@@ -576,7 +579,6 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         spread = _spread(draws)
         span = interpolation_span(known)
         level = np.broadcast_to(noise_level(values, known)[:, None, None], spread.shape)
-        speed = joint_speed(repaired, fps)
         features = (spread, span, level, speed)
         if self.config.uncertainty is not None and self.runs("calibrated-uncertainty"):
             spread = self.config.uncertainty.radius(spread, span, level, speed, np.arange(spread.shape[-1]))
