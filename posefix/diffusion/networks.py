@@ -20,8 +20,8 @@ import functools
 import math
 
 import torch
-from pydantic import BaseModel, ConfigDict, Field
 import torch.nn.functional as F
+from pydantic import BaseModel, ConfigDict, Field
 from torch import nn
 
 IN_CHANNELS = 8  # x_t (3) + guess (3) + mask (1) + confidence (1)
@@ -121,8 +121,8 @@ class MixerDenoiser(nn.Module):
 
 class _TemporalAttention(nn.Module):
     """Self-attention across the frame tokens of (B, T, D); the weights are nn.MultiheadAttention's, the product is
-    written out: over a few dozen frames it equals the fused kernel, whose bfloat16 backward on CPU is several
-    times slower than the whole rest of a training step."""
+    written out: over a few dozen frames it equals the fused kernel, whose bfloat16 backward on CPU takes about as
+    long as the rest of a training step together."""
 
     def __init__(self, width: int, heads: int):
         super().__init__()
