@@ -602,7 +602,8 @@ def bench(
                 methods["repairer"] = repairer
             for other in compare or ():
                 methods[f"repairer {other}"] = _repair_stage(RepairMethod.repairer, other)
-            methods.update(_ablated(repairer) if ablate else {})
+            if ablate:
+                methods.update(_ablated(repairer))
             # Other rates re-read the same windows from the recordings.
             default_rates = [25.0, 60.0, 120.0] if protocol == "cmu25@25fps" else [windows.fps]
             rates = list(dict.fromkeys(check_fps(r, "--rate") for r in (rate or default_rates)))

@@ -132,14 +132,13 @@ def calibrate_uncertainty(config: CalibrateUncertaintyConfig, *, progress: bool 
     error, spread, span, level, speed, joint = (np.concatenate([p[k] for p in parts]).astype(np.float64) for k in range(6))
     joint = joint.astype(int)
     weight = np.concatenate([np.full(len(p[0]), 1.0 / len(p[0])) for p in parts])  # every pattern counts alike
-    base = UncertaintyCalibration(span_edges=[1], noise_edges=[0.0], factors=[[1.0]],
-                                  **fit_base(error, spread, span, level, speed, joint, weight, mask.shape[-1],
-                                             with_speed=config.speed, per_joint=config.per_joint))
-    factors = fit_factors(error / base.base(spread, speed, joint), span, level, weight, config.span_edges,
-                          config.noise_edges, config.coverage, config.min_count)
-    calibration = base.model_copy(update={"coverage": config.coverage, "span_edges": config.span_edges,
-                                          "noise_edges": config.noise_edges, "factors": factors})
-    calibration = UncertaintyCalibration.model_validate(calibration.model_dump())
+    fitted = fit_base(error, spread, span, level, speed, joint, weight, mask.shape[-1], with_speed=config.speed,
+                      per_joint=config.per_joint)
+    base = UncertaintyCalibration(span_edges=[1], noise_edges=[0.0], factors=[[1.0]], **fitted).base(spread, speed, joint)
+    factors = fit_factors(error / base, span, level, weight, config.span_edges, config.noise_edges, config.coverage,
+                          config.min_count)
+    calibration = UncertaintyCalibration(coverage=config.coverage, span_edges=config.span_edges,
+                                         noise_edges=config.noise_edges, factors=factors, **fitted)
     coverage = {pattern: round(float((e <= calibration.radius(sp, sn, lv, v, j)).mean()), 3)
                 for pattern, (e, sp, sn, lv, v, j) in per_pattern.items() if len(e)}
     rank = float(spearmanr(calibration.radius(spread, span, level, speed, joint), error)[0])
