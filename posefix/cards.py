@@ -329,7 +329,7 @@ def _describe(config: dict) -> str:
 
 def _own(method: str, kind: str) -> bool:
     """Whether a benchmark row is one of the model's own (or the row it is compared with)."""
-    method = re.sub(r"( oracle best-of-\d+| without horizon-blend)$", "", method)
+    method = re.sub(r"( oracle best-of-\d+| without horizon-blend| without tcd-gate)$", "", method)
     if kind == "forecaster":
         return (method == "mlp" or method.endswith(" + mlp")) and "tcd" not in method
     if kind == "tcd":

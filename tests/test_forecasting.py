@@ -25,11 +25,16 @@ def tiny_refiner(tmp_path_factory, data_root):
 
 
 @pytest.fixture(scope="module")
-def tiny_tcd(tmp_path_factory, data_root):
+def tiny_tcd_folder(tmp_path_factory, data_root):
     out = tmp_path_factory.mktemp("tcd")
     config = TrainTCDConfig(data=str(data_root), out=str(out), short_iterations=2, long_iterations=2, batch_size=4, stride=50,
                             phases=[0.0], threads=1)
-    return TCD.from_pretrained(train_tcd(config, progress=False))
+    return train_tcd(config, progress=False)
+
+
+@pytest.fixture(scope="module")
+def tiny_tcd(tiny_tcd_folder):
+    return TCD.from_pretrained(tiny_tcd_folder)
 
 
 @pytest.fixture(scope="module")
@@ -112,6 +117,43 @@ def test_a_horizon_blend_keeps_its_share_of_the_correction_at_each_future_frame(
         type(refiner.config).model_validate({**refiner.config.model_dump(), "horizon_blend": [0.5] * 3})
     with pytest.raises(PosefixInputError, match="unknown inference step"):
         refiner.without("rigid-projection")
+
+
+def test_a_tcd_gate_moves_a_far_forecast_to_tcds_and_averages_a_close_one(tiny_refiner, tiny_tcd_folder, windows):
+    from posefix.hub import sha256_of
+    from posefix.models.refiner import TCDGate
+
+    refiner = Refiner.from_pretrained(tiny_refiner)
+    obs = windows[:, :50]
+    own = TCD.from_pretrained(tiny_tcd_folder).forecast(obs, horizon=25, seed=3).positions
+    gate = TCDGate(tcd=str(tiny_tcd_folder), tcd_sha256=sha256_of(tiny_tcd_folder / "model.safetensors"),
+                   edges=[[50.0] * 25], shares=[[0.5] * 25, [1.0] * 25])
+    # A zero horizon blend keeps the forecast as it is, so what moves it is the gate alone.
+    gated = Refiner(refiner.config.model_copy(update={"horizon_blend": [0.0] * 25, "tcd_gate": gate}), refiner.network)
+    assert gated.active_steps() == ["horizon-blend", "tcd-gate"]
+    far, close = own + 1000.0, own + 4.0  # 1.7 m from TCD's forecast, and 7 mm
+    np.testing.assert_allclose(gated.refine(obs, far, seed=3).positions, own, atol=1e-2)
+    np.testing.assert_allclose(gated.refine(obs, close, seed=3).positions, own + 2.0, atol=1e-2)
+    np.testing.assert_allclose(gated.without("tcd-gate").refine(obs, far, seed=3).positions, far, atol=1e-3)
+    other = Refiner(gated.config.model_copy(update={"tcd_gate": gate.model_copy(update={"tcd_sha256": "0" * 64})}),
+                    refiner.network)
+    with pytest.raises(PosefixInputError, match="fitted with TCD weights"):
+        other.refine(obs, far, seed=3)
+    with pytest.raises(ValueError, match="one more row of shares"):
+        TCDGate.model_validate({**gate.model_dump(), "shares": [[1.0] * 25]})
+
+
+def test_the_gate_sends_a_weak_predictor_to_tcd_and_averages_an_equal_one():
+    from posefix.train.tcd_gate import choose_gate
+
+    rng = np.random.default_rng(0)
+    truth = rng.normal(0, 100, (400, 5, 4, 3))
+    tcd = truth + rng.normal(0, 10, truth.shape)
+    equal, weak = truth + rng.normal(0, 10, truth.shape), truth + rng.normal(0, 80, truth.shape)
+    edges, shares, ratios = choose_gate({"equal": equal, "weak": weak}, tcd, truth, 2, np.linspace(0, 1, 11))
+    assert edges.shape == (1, 5) and shares.shape == (2, 5)
+    np.testing.assert_allclose(shares, [[0.5] * 5, [1.0] * 5])  # the mean of two equal forecasts; the weak one drops
+    assert max(ratios["equal"]) < 0.8 and max(ratios["weak"]) == pytest.approx(1.0)  # below the better of the two
 
 
 def test_the_forecast_benchmark_shows_what_the_blend_buys(tiny_refiner, data_root):

@@ -20,7 +20,6 @@ from posefix.bench.published import published_rows
 from posefix.bench.records import Record
 from posefix.bench.repair import corrupt_windows
 from posefix.corrupt import PATTERNS
-from posefix.models.refiner import BLEND_STEP
 from posefix.pipeline import Pipeline
 from posefix.stages import Predictor, RepairStage
 
@@ -84,10 +83,10 @@ def run_forecast_bench(
             if post is not None:
                 scorer.add(condition, f"{prefix}{name} + refiner", out.refined, {**stages, "post": out.timings["post"]},
                            out.refined_samples)
-            if post is not None and ablate and getattr(post, "blend", False):
-                # What the fitted horizon blend buys: the same Refiner keeping all of its correction.
-                plain = post.without(BLEND_STEP).refine(observed, out.forecast, fps=windows.fps, seed=seed)
-                scorer.add(condition, f"{prefix}{name} + refiner without {BLEND_STEP}", plain.positions,
+            for step in post.active_steps() if post is not None and ablate and hasattr(post, "active_steps") else ():
+                # What each fitted step buys (the horizon blend, the TCD gate): the same Refiner without it.
+                plain = post.without(step).refine(observed, out.forecast, fps=windows.fps, seed=seed)
+                scorer.add(condition, f"{prefix}{name} + refiner without {step}", plain.positions,
                            {**stages, "post": out.timings["post"]}, plain.samples)
 
     def run_tcd(condition: str, label: str, observed: np.ndarray, mask, repair_seconds: float) -> None:

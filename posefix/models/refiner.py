@@ -9,7 +9,10 @@ begins at step ``strength * (T - 1)`` from the forecast noised to that level
 condition. ``strength=1`` is a forecast of its own that only reads the external
 one as a hint; small strengths stay close to it. A fitted ``horizon_blend`` then
 keeps, at each future frame, only the share of the correction that helped the
-predictors it was fitted on (posefix.train.horizon_blend).
+predictors it was fitted on (posefix.train.horizon_blend). A fitted ``tcd_gate``
+last moves the refined forecast toward TCD's own forecast of the observation, by a
+share looked up per future frame from how far the two disagree: a forecast far
+from TCD's comes from a weak predictor (posefix.train.tcd_gate).
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from posefix.validate import check_count, check_output
 
 
 BLEND_STEP = "horizon-blend"
+GATE_STEP = "tcd-gate"
 
 
 class RefinerNormalisation(BaseModel):
@@ -36,6 +40,44 @@ class RefinerNormalisation(BaseModel):
     position_scale: float = Field(description="std of training positions around the mean pose, mm")
     residual_scale_by_horizon: list[float] = Field(
         description="RMS (mm, per coordinate) of the training forecasts' error at each future frame")
+
+
+class TCDGate(BaseModel):
+    """Per future frame, the share of the way from the refined forecast to TCD's, by their disagreement."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    tcd: str = Field(description="the TCD forecaster (name or folder) whose forecast the refined one is moved toward")
+    tcd_sha256: str = Field(pattern=r"^[0-9a-f]{64}$", description="the sha256 of that TCD's weights")
+    edges: list[list[float]] = Field(description="[bin edge][future frame] disagreement (mm, mean over joints) "
+                                     "between the bins, increasing")
+    shares: list[list[float]] = Field(description="[bin][future frame] share of the way to TCD's forecast, in [0, 1]")
+    fitted_on: dict = Field({}, description="what the shares were chosen on (posefix.train.tcd_gate)")
+
+    @model_validator(mode="after")
+    def _shapes(self) -> TCDGate:
+        frames = {len(row) for row in self.edges + self.shares}
+        if len(self.shares) != len(self.edges) + 1 or len(frames) != 1:
+            raise ValueError("tcd_gate needs one more row of shares than of edges, every row one value a future frame")
+        if not all(0.0 <= w <= 1.0 for row in self.shares for w in row):
+            raise ValueError("tcd_gate shares must lie in [0, 1]")
+        if np.any(np.diff(np.asarray(self.edges, np.float64), axis=0) < 0):
+            raise ValueError("tcd_gate edges must increase from one row to the next")
+        return self
+
+    def share(self, disagreement: np.ndarray) -> np.ndarray:
+        """(B, F') mm -> (B, F') shares; frames beyond the fitted ones use the last fitted frame's."""
+        return gate_share(np.asarray(self.edges, np.float64).reshape(len(self.edges), len(self.shares[0])),
+                          np.asarray(self.shares, np.float32), disagreement)
+
+
+def gate_share(edges: np.ndarray, shares: np.ndarray, disagreement: np.ndarray) -> np.ndarray:
+    """Edges (K, F), shares (K + 1, F), disagreement (B, F') mm -> (B, F') the share of each window's bin."""
+    out = np.empty(disagreement.shape, np.float32)
+    for f in range(disagreement.shape[1]):
+        k = min(f, shares.shape[1] - 1)
+        out[:, f] = shares[np.searchsorted(edges[:, k], disagreement[:, f], side="right"), k]
+    return out
 
 
 class RefinerConfig(DiffusionModelConfig):
@@ -48,6 +90,8 @@ class RefinerConfig(DiffusionModelConfig):
     forecasts: list[str] = Field(default_factory=list, description="the forecasts it was trained to refine")
     horizon_blend: list[float] | None = Field(None, description="per future frame, the share of the correction kept "
                                               "(fitted on validation windows; None: all of it)")
+    tcd_gate: TCDGate | None = Field(None, description="moves the refined forecast toward TCD's by their disagreement "
+                                     "(fitted on validation windows; None: not at all)")
 
     @model_validator(mode="after")
     def _blend_per_future_frame(self) -> RefinerConfig:
@@ -78,14 +122,42 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
         scale[config.observed:] = config.normalisation.residual_scale_by_horizon
         self._scale = torch.from_numpy(scale)[None, :, None, None]  # (1, W, 1, 1) mm
         self.blend = config.horizon_blend is not None
+        self.gate = config.tcd_gate is not None
+        self._tcd = None
+
+    def active_steps(self) -> list[str]:
+        """The fitted inference steps this Refiner runs, in order."""
+        return [step for step, on in ((BLEND_STEP, self.blend), (GATE_STEP, self.gate)) if on]
 
     def without(self, step: str) -> Refiner:
         """A copy without one inference step (the same network): what the step buys."""
-        if step != BLEND_STEP:
-            raise PosefixInputError(f"unknown inference step {step!r}; the Refiner has {BLEND_STEP}")
+        if step not in (BLEND_STEP, GATE_STEP):
+            raise PosefixInputError(f"unknown inference step {step!r}; the Refiner has {BLEND_STEP} and {GATE_STEP}")
         copy = Refiner(self.config, self.network)
-        copy.blend = False
+        copy.blend, copy.gate, copy._tcd = self.blend and step != BLEND_STEP, self.gate and step != GATE_STEP, self._tcd
         return copy
+
+    def gate_tcd(self):
+        """The TCD forecaster of the gate, loaded once and checked against the sha256 the gate was fitted with."""
+        if self._tcd is None:
+            from posefix.hub import resolve, sha256_of, WEIGHTS
+            from posefix.models.tcd import TCD
+
+            gate = self.config.tcd_gate
+            folder = resolve(gate.tcd, "tcd")
+            if sha256_of(folder / WEIGHTS) != gate.tcd_sha256:
+                raise PosefixInputError(f"the Refiner's TCD gate was fitted with TCD weights {gate.tcd_sha256[:12]}..., "
+                                        f"but {gate.tcd!r} ({folder}) has others; use the TCD it names or refit the gate "
+                                        "(posefix train --recipe), or run without it (Refiner.without('tcd-gate'))")
+            self._tcd = TCD.from_pretrained(folder)
+        return self._tcd
+
+    def _gated(self, context: np.ndarray, draws: np.ndarray, seed: int | None) -> np.ndarray:
+        """Samples (S, B, H, J, 3) moved toward TCD's forecast of ``context`` by the gate's shares."""
+        tcd = self.gate_tcd().forecast(context, horizon=draws.shape[2], seed=seed).positions
+        disagreement = np.linalg.norm(draws.mean(axis=0) - tcd, axis=-1).mean(axis=-1)  # (B, H)
+        share = self.config.tcd_gate.share(disagreement)[None, :, :, None, None]
+        return draws + share * (tcd[None] - draws)
 
     # --- the conditioning window (shared with training) ---
     def window_condition(self, observed: torch.Tensor, forecast: torch.Tensor):
@@ -141,6 +213,8 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
             pieces.append(draws)
             context = _last_frames(np.concatenate([context, draws.mean(axis=0)], axis=1), self.config.observed)
         draws = np.concatenate(pieces, axis=2).astype(np.float32)
+        if self.gate:
+            draws = self._gated(_last_frames(obs, self.config.observed), draws, seed).astype(np.float32)
         check_output(draws, "the Refiner")
         result = RefineResult(positions=draws.mean(axis=0), samples=draws)
         return RefineResult(result.positions[0], result.samples[:, 0]) if single else result

@@ -38,7 +38,7 @@ PROVENANCE = "provenance.json"
 # Settings that change where or how fast a stage runs, not what it computes.
 MACHINE_FIELDS = ("out", "threads", "device")
 # Config fields that name a model to start from or to process.
-MODEL_FIELDS = ("init", "model", "repairer", "short", "long")
+MODEL_FIELDS = ("init", "model", "repairer", "short", "long", "tcd")
 
 
 @dataclass(frozen=True)
@@ -59,6 +59,7 @@ def _tasks() -> dict[str, Task]:
     from posefix.train.repairer import TrainConfig, train_repairer
     from posefix.train.sampler import ChooseSamplerConfig, choose_sampler
     from posefix.train.tcd import TrainTCDConfig, train_tcd
+    from posefix.train.tcd_gate import FitTCDGateConfig, fit_tcd_gate
 
     return {
         "train-repairer": Task(TrainConfig, lambda c, resume, progress: train_repairer(c, resume=resume, progress=progress)),
@@ -71,6 +72,7 @@ def _tasks() -> dict[str, Task]:
         "train-refiner": Task(TrainRefinerConfig, lambda c, resume, progress: train_refiner(c, resume=resume, progress=progress)),
         "fit-horizon-blend": Task(FitHorizonBlendConfig, lambda c, resume, progress: fit_horizon_blend(c, progress=progress),
                                   True),
+        "fit-tcd-gate": Task(FitTCDGateConfig, lambda c, resume, progress: fit_tcd_gate(c, progress=progress), True),
         "train-tcd": Task(TrainTCDConfig, lambda c, resume, progress: train_tcd(c, resume=resume, progress=progress)),
         "train-forecaster": Task(TrainForecasterConfig, lambda c, resume, progress: train_forecaster(c, progress=progress)),
     }
