@@ -18,6 +18,8 @@ from posefix.train.recipe import PROVENANCE
 
 def markdown_table(records: list[dict], rows: str, columns: str, fmt: str = "{:.1f}") -> str:
     column_keys = list(dict.fromkeys(r[columns] for r in records))
+    if all(re.fullmatch(r"\d+ ms", str(c)) for c in column_keys):
+        column_keys.sort(key=lambda c: int(c.split()[0]))  # horizons in time order, whichever row names them first
     row_keys = list(dict.fromkeys(r[rows] for r in records))
     cells = {(r[rows], r[columns]): r["value"] for r in records}
     lines = ["| " + " | ".join([rows] + column_keys) + " |", "|" + "---|" * (len(column_keys) + 1)]
@@ -394,6 +396,31 @@ error ratio (refined / the predictor alone) over {', '.join(fitted.get('forecast
 
 {markdown_table(rows, 'method', 'metric', '{:.2f}')}
 """
+    gate = config.get("tcd_gate")
+    gate_text = ""
+    if gate:
+        from posefix.metrics import HORIZON_MS
+
+        frames = len(gate["shares"][0])
+        shown = {t: f"{ms} ms" for ms in HORIZON_MS for t in [round(ms * config["fps"] / 1000) - 1] if 0 <= t < frames}
+        rows = [{"method": f"share, disagreement bin {b + 1} of {len(gate['shares'])}", "metric": shown[t],
+                 "value": gate["shares"][b][t]} for b in range(len(gate["shares"])) for t in shown]
+        rows += [{"method": f"bin edge {k + 1} (mm)", "metric": shown[t], "value": gate["edges"][k][t]}
+                 for k in range(len(gate["edges"])) for t in shown]
+        fitted = gate.get("fitted_on", {})
+        rows += [{"method": f"{name}: error / the better of refined and TCD (validation)", "metric": shown[t], "value": ratios[t]}
+                 for name, ratios in fitted.get("error_ratio_to_better_by_frame", {}).items() for t in shown]
+        gate_text = f"""
+## TCD gate (`without tcd-gate` rows: the same Refiner without it)
+
+Last, the refined forecast moves toward the forecast of TCD (`{gate['tcd']}`, weights sha256 `{gate['tcd_sha256'][:16]}...`)
+by a share looked up per future frame from how far the two are apart (mean over joints, in bins): a forecast far from
+TCD's comes from a weak predictor and is replaced, a close one is averaged with it. Each bin's share, of 0 to 1 in
+steps, is the one whose worst error relative to the better of its two ends over {', '.join(fitted.get('forecasts', []))}
+is lowest on {fitted.get('windows', 'validation windows')}. Refining then costs a TCD forecast as well.
+
+{markdown_table(rows, 'method', 'metric', '{:.2f}')}
+"""
     speed = [r for r in forecast if r["task"] == "speed"]
     speed_text = (f"\n## Speed at batch 1 (2 threads, the same run)\n\n{markdown_table(speed, 'method', 'metric')}\n"
                   if speed else "")
@@ -412,6 +439,6 @@ MPJPE (mm) per horizon. Published rows are the papers' own numbers, averaged ove
 rows ran in the same command.
 
 {markdown_table(deterministic, 'method', 'metric')}
-{oracle_text}{blend_text}{corrupted_text}{speed_text}{_limits_section(limits)}{_licence_section(config['skeleton'])}"""
+{oracle_text}{blend_text}{gate_text}{corrupted_text}{speed_text}{_limits_section(limits)}{_licence_section(config['skeleton'])}"""
     atomic_write(folder / "CARD.md", lambda tmp: Path(tmp).write_text(card))
     return folder / "CARD.md"

@@ -265,3 +265,27 @@ def test_refiner_card_sets_each_predictor_beside_its_refined_rows(few_h36m, tmp_
     assert len(blend) == 25 and f"| share of the correction kept | {blend[1]:.2f} |" in card  # 80 ms: the 2nd frame
     assert "| mlp: error ratio (validation) |" in card and "windows of the Human3.6M validation split" in card
     assert "A generic Refiner for the `h36m22` skeleton" in card and "Human3.6M" in card
+    assert "## TCD gate" not in card
+
+    # A Refiner with a TCD gate: the card shows each bin's share at the benchmark's horizons.
+    config = json.loads((final / "config.json").read_text())
+    config["tcd_gate"] = {"tcd": "h36m22-tcd", "tcd_sha256": "0" * 64, "edges": [[30.0] * 25], "shares": [[0.4] * 25, [0.9] * 25],
+                          "fitted_on": {"forecasts": ["mlp"], "windows": "10 windows", "error_ratio_to_better_by_frame": {"mlp": [0.97] * 25}}}
+    (final / "config.json").write_text(json.dumps(config))
+    records.append(r("mlp + refiner without tcd-gate", 99.5))
+    (tmp_path / "forecast.json").write_text(json.dumps(records))
+    result = CliRunner().invoke(app, ["card", str(final), "--forecast", str(tmp_path / "forecast.json")])
+    assert result.exit_code == 0, result.output
+    card = (final / "CARD.md").read_text()
+    assert "## TCD gate" in card and "| share, disagreement bin 2 of 2 | 0.90 |" in card and "| bin edge 1 (mm) | 30.00 |" in card
+    assert "| mlp: error / the better of refined and TCD (validation) | 0.97 |" in card
+    assert "| mlp + refiner without tcd-gate | 99.5 |" in card
+
+
+def test_card_tables_put_horizons_in_time_order():
+    from posefix.cards import markdown_table
+
+    records = [{"method": "a", "metric": "80 ms", "value": 1.0}, {"method": "a", "metric": "320 ms", "value": 2.0},
+               {"method": "b", "metric": "160 ms", "value": 3.0}]
+    assert markdown_table(records, "method", "metric").splitlines()[0] == "| method | 80 ms | 160 ms | 320 ms |"
+    assert "| b | - | 3.0 | - |" in markdown_table(records, "method", "metric")
