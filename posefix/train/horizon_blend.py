@@ -51,21 +51,27 @@ def choose_blend(forecasts: dict[str, np.ndarray], refined: dict[str, np.ndarray
     return shares[chosen], {name: ratio[chosen, frames].round(4).tolist() for name, ratio in ratios.items()}
 
 
+def refiner_validation_windows(refiner: Refiner, data: str | None, stride: int, fitted: str) -> tuple[np.ndarray, np.ndarray, str]:
+    """Observed and future frames of validation windows for fitting one of ``refiner``'s steps, and what they are."""
+    found = validation_sequences(data, refiner.skeleton, refiner.fps, refiner.config.training.get("held_out", []))
+    if found is None:
+        raise PosefixInputError(f"{refiner.skeleton} has no validation split and this Refiner held no train-split file out "
+                                f"of its training; the {fitted} is fitted on motion the Refiner has not fitted (train it "
+                                "with held_out files)")
+    sequences, where = found
+    observed, future = refiner.config.observed, refiner.config.future
+    clean = windows(sequences, observed + future, stride)
+    return (clean[:, :observed], clean[:, observed:],
+            f"{len(clean)} windows of {where} ({observed} + {future} frames, stride {stride})")
+
+
 def fit_horizon_blend(config: FitHorizonBlendConfig, *, progress: bool = True) -> Path:
     if config.threads:
         torch.set_num_threads(config.threads)
     start = time.time()
     source = Refiner.from_pretrained(config.model)
     base = source.without(BLEND_STEP)
-    found = validation_sequences(config.data, base.skeleton, base.fps, base.config.training.get("held_out", []))
-    if found is None:
-        raise PosefixInputError(f"{base.skeleton} has no validation split and this Refiner held no train-split file out "
-                                "of its training; the blend is fitted on motion the Refiner has not fitted (train it "
-                                "with held_out files)")
-    sequences, described = found
-    observed, future = base.config.observed, base.config.future
-    clean = windows(sequences, observed + future, config.stride)
-    past, truth = clean[:, :observed], clean[:, observed:]
+    past, truth, described = refiner_validation_windows(base, config.data, config.stride, "blend")
     rng = np.random.default_rng(config.seed)
     sources = forecast_sources(config.forecasts, base.skeleton)
     bar = TrainingProgress(len(sources), enabled=progress, unit=" mm", quantity="refined error at the last frame",
@@ -77,7 +83,7 @@ def fit_horizon_blend(config: FitHorizonBlendConfig, *, progress: bool = True) -
         bar.update(1, float(np.linalg.norm(refined[name][:, -1] - truth[:, -1], axis=-1).mean()))
     bar.close()
     blend, ratios = choose_blend(forecasts, refined, truth, np.linspace(0.0, 1.0, config.shares))
-    record = {"fitted_on": f"{len(clean)} windows of {described} ({observed} + {future} frames, stride {config.stride})",
+    record = {"fitted_on": described,
               "forecasts": list(sources), "error_ratio_by_frame": ratios, "wall_time_s": round(time.time() - start, 1),
               "refiner": str(config.model)}
     training = dict(base.config.training, horizon_blend=record)

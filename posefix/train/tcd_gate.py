@@ -20,12 +20,11 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from posefix.errors import PosefixInputError
 from posefix.hub import WEIGHTS, resolve, sha256_of
-from posefix.io.dataset import windows
 from posefix.models.refiner import GATE_STEP, Refiner, TCDGate, gate_share
 from posefix.models.tcd import TCD
 from posefix.train.forecasts import forecast_sources
+from posefix.train.horizon_blend import refiner_validation_windows
 from posefix.train.progress import TrainingProgress
-from posefix.train.windows import validation_sequences
 
 
 class FitTCDGateConfig(BaseModel):
@@ -37,7 +36,7 @@ class FitTCDGateConfig(BaseModel):
     data: str | None = None
     forecasts: list[str] = Field(["zero-velocity", "constant-velocity", "mlp"],
                                  description="the predictors fitted on (posefix.train.forecasts.FAMILY, 'mlp', MODULE:FACTORY)")
-    stride: int = Field(5, ge=1, description="frames between the validation windows")
+    stride: int = Field(25, ge=1, description="frames between the validation windows")
     bins: int = Field(4, ge=1, description="disagreement bins at each future frame (quantiles over the windows)")
     shares: int = Field(21, ge=2, description="shares tried in each bin, evenly spaced from 0 to 1")
     seed: int = 0
@@ -83,20 +82,12 @@ def fit_tcd_gate(config: FitTCDGateConfig, *, progress: bool = True) -> Path:
     tcd = TCD.from_pretrained(tcd_folder)
     if tcd.skeleton != base.skeleton or abs(tcd.fps - base.fps) > 1e-6:
         raise PosefixInputError(f"the TCD is for {tcd.skeleton} at {tcd.fps} fps, the Refiner for {base.skeleton} at {base.fps} fps")
-    found = validation_sequences(config.data, base.skeleton, base.fps, base.config.training.get("held_out", []))
-    if found is None:
-        raise PosefixInputError(f"{base.skeleton} has no validation split and this Refiner held no train-split file out "
-                                "of its training; the gate is fitted on motion the Refiner has not fitted (train it "
-                                "with held_out files)")
-    sequences, described = found
-    observed, future = base.config.observed, base.config.future
-    clean = windows(sequences, observed + future, config.stride)
-    past, truth = clean[:, :observed], clean[:, observed:]
+    past, truth, described = refiner_validation_windows(base, config.data, config.stride, "gate")
     rng = np.random.default_rng(config.seed)
     sources = forecast_sources(config.forecasts, base.skeleton)
     bar = TrainingProgress(len(sources) + 1, enabled=progress, unit=" mm", quantity="error at the last frame",
                            label="forecasting for the TCD gate")
-    tcd_forecast = tcd.forecast(past, horizon=future, seed=config.seed).positions
+    tcd_forecast = tcd.forecast(past, horizon=truth.shape[1], seed=config.seed).positions
     bar.update(1, float(np.linalg.norm(tcd_forecast[:, -1] - truth[:, -1], axis=-1).mean()))
     refined = {}
     for name, forecast in sources.items():
@@ -104,7 +95,7 @@ def fit_tcd_gate(config: FitTCDGateConfig, *, progress: bool = True) -> Path:
         bar.update(1, float(np.linalg.norm(refined[name][:, -1] - truth[:, -1], axis=-1).mean()))
     bar.close()
     edges, shares, ratios = choose_gate(refined, tcd_forecast, truth, config.bins, np.linspace(0.0, 1.0, config.shares))
-    record = {"windows": f"{len(clean)} windows of {described} ({observed} + {future} frames, stride {config.stride})",
+    record = {"windows": described,
               "forecasts": list(sources), "error_ratio_to_better_by_frame": ratios,
               "wall_time_s": round(time.time() - start, 1), "tcd": str(config.tcd)}
     gate = TCDGate(tcd=str(config.tcd), tcd_sha256=sha256_of(tcd_folder / WEIGHTS), edges=edges.tolist(),
