@@ -143,6 +143,28 @@ def test_a_tcd_gate_moves_a_far_forecast_to_tcds_and_averages_a_close_one(tiny_r
         TCDGate.model_validate({**gate.model_dump(), "shares": [[1.0] * 25]})
 
 
+def test_fitting_a_tcd_gate_writes_a_refiner_that_names_its_tcd(tiny_refiner, tiny_tcd_folder, data_root, windows, tmp_path):
+    from posefix.hub import sha256_of
+    from posefix.train.tcd_gate import FitTCDGateConfig, fit_tcd_gate
+
+    refiner = Refiner.from_pretrained(tiny_refiner)
+    with pytest.raises(PosefixInputError, match="held no train-split file out"):
+        fit_tcd_gate(FitTCDGateConfig(model=str(tiny_refiner), tcd=str(tiny_tcd_folder), out=str(tmp_path / "no")), progress=False)
+    held = Refiner(refiner.config.model_copy(update={"training": {**refiner.config.training, "held_out": ["soccer/soccer_1"]}}),
+                   refiner.network).save_pretrained(tmp_path / "held")
+    out = fit_tcd_gate(FitTCDGateConfig(model=str(held), tcd=str(tiny_tcd_folder), out=str(tmp_path / "gated"), data=str(data_root),
+                                        forecasts=["zero-velocity", "constant-velocity"], stride=50, bins=2, shares=5),
+                       progress=False)
+    gated = Refiner.from_pretrained(out)
+    gate = gated.config.tcd_gate
+    assert gate.tcd_sha256 == sha256_of(tiny_tcd_folder / "model.safetensors") and len(gate.shares) == 2
+    assert set(gate.fitted_on["error_ratio_to_better_by_frame"]) == {"zero-velocity", "constant-velocity"}
+    assert "train-split files held out" in gate.fitted_on["windows"]
+    held_pose = np.repeat(windows[:, 49:50], 25, axis=1)
+    assert gated.active_steps()[-1] == "tcd-gate"
+    assert np.isfinite(gated.refine(windows[:, :50], held_pose, seed=0).positions).all()
+
+
 def test_the_gate_sends_a_weak_predictor_to_tcd_and_averages_an_equal_one():
     from posefix.train.tcd_gate import choose_gate
 
