@@ -340,6 +340,13 @@ def _own(method: str, kind: str) -> bool:
     return base in PREDICTORS or any(base.endswith(f" + {p}") for p in PREDICTORS)
 
 
+def _benchmark_frames(frames: int, fps: float) -> dict[int, str]:
+    """Future frame index -> its benchmark horizon ("80 ms", ...), for the horizons within ``frames``."""
+    from posefix.metrics import HORIZON_MS
+
+    return {t: f"{ms} ms" for ms in HORIZON_MS for t in [round(ms * fps / 1000) - 1] if 0 <= t < frames}
+
+
 def write_forecast_card(folder: Path, forecast: list[dict], limits: tuple[str, ...] = ()) -> Path:
     """CARD.md of a forecaster, TCD or Refiner folder from its config, its provenance and the records of
     `posefix bench --task forecast` run with this model shipped."""
@@ -381,9 +388,7 @@ forecast as well.
     blend_text = ""
     if blend:
         fitted = config.get("training", {}).get("horizon_blend", {})
-        from posefix.metrics import HORIZON_MS
-
-        shown = {t: f"{ms} ms" for ms in HORIZON_MS for t in [round(ms * config["fps"] / 1000) - 1] if 0 <= t < len(blend)}
+        shown = _benchmark_frames(len(blend), config["fps"])
         rows = [{"method": "share of the correction kept", "metric": shown[t], "value": blend[t]} for t in shown]
         rows += [{"method": f"{name}: error ratio (validation)", "metric": shown[t], "value": ratios[t]}
                  for name, ratios in fitted.get("error_ratio_by_frame", {}).items() for t in shown]
@@ -399,10 +404,7 @@ error ratio (refined / the predictor alone) over {', '.join(fitted.get('forecast
     gate = config.get("tcd_gate")
     gate_text = ""
     if gate:
-        from posefix.metrics import HORIZON_MS
-
-        frames = len(gate["shares"][0])
-        shown = {t: f"{ms} ms" for ms in HORIZON_MS for t in [round(ms * config["fps"] / 1000) - 1] if 0 <= t < frames}
+        shown = _benchmark_frames(len(gate["shares"][0]), config["fps"])
         rows = [{"method": f"share, disagreement bin {b + 1} of {len(gate['shares'])}", "metric": shown[t],
                  "value": gate["shares"][b][t]} for b in range(len(gate["shares"])) for t in shown]
         rows += [{"method": f"bin edge {k + 1} (mm)", "metric": shown[t], "value": gate["edges"][k][t]}

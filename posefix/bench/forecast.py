@@ -83,8 +83,9 @@ def run_forecast_bench(
             if post is not None:
                 scorer.add(condition, f"{prefix}{name} + refiner", out.refined, {**stages, "post": out.timings["post"]},
                            out.refined_samples)
-            for step in post.active_steps() if post is not None and ablate and hasattr(post, "active_steps") else ():
-                # What each fitted step buys (the horizon blend, the TCD gate): the same Refiner without it.
+            # What each fitted step buys (the horizon blend, the TCD gate): the same Refiner without it.
+            fitted = post.active_steps() if ablate and post is not None and hasattr(post, "active_steps") else []
+            for step in fitted:
                 plain = post.without(step).refine(observed, out.forecast, fps=windows.fps, seed=seed)
                 scorer.add(condition, f"{prefix}{name} + refiner without {step}", plain.positions,
                            {**stages, "post": out.timings["post"]}, plain.samples)

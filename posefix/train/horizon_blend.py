@@ -24,16 +24,22 @@ from posefix.train.progress import TrainingProgress
 from posefix.train.windows import validation_sequences
 
 
-class FitHorizonBlendConfig(BaseModel):
-    model: str = Field(description="the Refiner to blend (name or folder)")
-    out: str = Field(description="folder for the Refiner with its blend")
+class RefinerStepFitConfig(BaseModel):
+    """What fitting one of a Refiner's steps on validation windows is configured with (the blend, the TCD gate)."""
+
+    model: str = Field(description="the Refiner to fit the step for (name or folder)")
+    out: str = Field(description="folder for the Refiner with the fitted step")
     data: str | None = None
     forecasts: list[str] = Field(["zero-velocity", "constant-velocity", "mlp"],
                                  description="the predictors fitted on (posefix.train.forecasts.FAMILY, 'mlp', MODULE:FACTORY)")
     stride: int = Field(25, ge=1, description="frames between the validation windows")
-    shares: int = Field(21, ge=2, description="shares tried at each future frame, evenly spaced from 0 to 1")
+    shares: int = Field(21, ge=2, description="shares tried at each future frame (per bin), evenly spaced from 0 to 1")
     seed: int = 0
     threads: int | None = None
+
+
+class FitHorizonBlendConfig(RefinerStepFitConfig):
+    pass
 
 
 def choose_blend(forecasts: dict[str, np.ndarray], refined: dict[str, np.ndarray], truth: np.ndarray,

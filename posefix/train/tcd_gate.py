@@ -16,31 +16,22 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 
 from posefix.errors import PosefixInputError
 from posefix.hub import WEIGHTS, resolve, sha256_of
 from posefix.models.refiner import GATE_STEP, Refiner, TCDGate, gate_share
 from posefix.models.tcd import TCD
 from posefix.train.forecasts import forecast_sources
-from posefix.train.horizon_blend import refiner_validation_windows
+from posefix.train.horizon_blend import RefinerStepFitConfig, refiner_validation_windows
 from posefix.train.progress import TrainingProgress
 
 
-class FitTCDGateConfig(BaseModel):
+class FitTCDGateConfig(RefinerStepFitConfig):
     model_config = ConfigDict(extra="forbid")
 
-    model: str = Field(description="the Refiner to gate (name or folder)")
     tcd: str = Field(description="the TCD forecaster to move toward (name or folder)")
-    out: str = Field(description="folder for the Refiner with its gate")
-    data: str | None = None
-    forecasts: list[str] = Field(["zero-velocity", "constant-velocity", "mlp"],
-                                 description="the predictors fitted on (posefix.train.forecasts.FAMILY, 'mlp', MODULE:FACTORY)")
-    stride: int = Field(25, ge=1, description="frames between the validation windows")
     bins: int = Field(4, ge=1, description="disagreement bins at each future frame (quantiles over the windows)")
-    shares: int = Field(21, ge=2, description="shares tried in each bin, evenly spaced from 0 to 1")
-    seed: int = 0
-    threads: int | None = None
 
 
 def choose_gate(refined: dict[str, np.ndarray], tcd: np.ndarray, truth: np.ndarray, bins: int,
@@ -76,8 +67,7 @@ def fit_tcd_gate(config: FitTCDGateConfig, *, progress: bool = True) -> Path:
     if config.threads:
         torch.set_num_threads(config.threads)
     start = time.time()
-    source = Refiner.from_pretrained(config.model)
-    base = source.without(GATE_STEP) if source.gate else source
+    base = Refiner.from_pretrained(config.model).without(GATE_STEP)
     tcd_folder = resolve(config.tcd, "tcd")
     tcd = TCD.from_pretrained(tcd_folder)
     if tcd.skeleton != base.skeleton or abs(tcd.fps - base.fps) > 1e-6:
