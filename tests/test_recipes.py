@@ -18,9 +18,8 @@ FILES = ("walking/walking_1", "walking/walking_5", "jumping/jumping_1", "soccer/
 
 # A handful of steps, small networks and few windows: what each recipe's stages read, shrunk.
 QUICK = {
-    "cmu25-repairer": ["*.iterations=3", 'pretrain.held_out=["walking/walking_5"]',
-                       'repairer.held_out=["walking/walking_5"]', "pretrain.speeds=[1.0]", "repairer.speeds=[1.0]",
-                       "pretrain.depth=1", "pretrain.width=32", "sampler.windows=4", "sampler.samplers=[[1,1],[2,2]]",
+    "cmu25-repairer": ["*.iterations=3", 'repairer.held_out=["walking/walking_5"]', "repairer.speeds=[1.0]",
+                       "repairer.depth=1", "repairer.width=32", "sampler.windows=4", "sampler.samplers=[[1,1],[2,2]]",
                        "gap-blend.stride=25", "gap-blend.draws=1", "end-correction.speeds=[1.0]", "end-correction.stride=25", "end-correction.phases=[0.0]",
                        "uncertainty.stride=25", 'uncertainty.patterns=["random-joints-0.4","gauss-25"]', "uncertainty.min_count=5"],
     "cmu25-mlp": ["forecaster.iterations=3", "forecaster.width=32", "forecaster.depth=1"],
