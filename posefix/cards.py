@@ -405,7 +405,7 @@ error ratio (refined / the predictor alone) over {', '.join(fitted.get('forecast
     gate_text = ""
     if gate:
         shown = _benchmark_frames(len(gate["shares"][0]), config["fps"])
-        rows = [{"method": f"share, disagreement bin {b + 1} of {len(gate['shares'])}", "metric": shown[t],
+        rows = [{"method": f"share, correction-size bin {b + 1} of {len(gate['shares'])}", "metric": shown[t],
                  "value": gate["shares"][b][t]} for b in range(len(gate["shares"])) for t in shown]
         rows += [{"method": f"bin edge {k + 1} (mm)", "metric": shown[t], "value": gate["edges"][k][t]}
                  for k in range(len(gate["edges"])) for t in shown]
@@ -416,10 +416,12 @@ error ratio (refined / the predictor alone) over {', '.join(fitted.get('forecast
 ## TCD gate (`without tcd-gate` rows: the same Refiner without it)
 
 Last, the refined forecast moves toward the forecast of TCD (`{gate['tcd']}`, weights sha256 `{gate['tcd_sha256'][:16]}...`)
-by a share looked up per future frame from how far the two are apart (mean over joints, in bins): a forecast far from
-TCD's comes from a weak predictor and is replaced, a close one is averaged with it. Each bin's share, of 0 to 1 in
-steps, is the one whose worst error relative to the better of its two ends over {', '.join(fitted.get('forecasts', []))}
-is lowest on {fitted.get('windows', 'validation windows')}. Refining then costs a TCD forecast as well.
+by a share looked up per future frame from the size of the Refiner's whole correction of the forecast (before the
+horizon blend; mean over joints, in bins): a forecast the Refiner would move far is likely a weak predictor's and
+goes to TCD's, one it leaves nearly alone is kept or averaged with TCD's. The bins' shares, of 0 to 1 in steps, are
+the combination whose worst predictor of {', '.join(fitted.get('forecasts', []))}, over all its windows, has the
+lowest error relative to the better of its two ends on {fitted.get('windows', 'validation windows')}. Refining then
+costs a TCD forecast as well.
 
 {markdown_table(rows, 'method', 'metric', '{:.2f}')}
 """

@@ -119,26 +119,31 @@ def test_a_horizon_blend_keeps_its_share_of_the_correction_at_each_future_frame(
         refiner.without("rigid-projection")
 
 
-def test_a_tcd_gate_moves_a_far_forecast_to_tcds_and_averages_a_close_one(tiny_refiner, tiny_tcd_folder, windows):
+def test_a_tcd_gate_moves_a_forecast_the_refiner_corrects_most_to_tcds(tiny_refiner, tiny_tcd_folder, windows):
     from posefix.hub import sha256_of
-    from posefix.models.refiner import TCDGate
+    from posefix.models.refiner import TCDGate, correction_size
 
     refiner = Refiner.from_pretrained(tiny_refiner)
     obs = windows[:, :50]
     own = TCD.from_pretrained(tiny_tcd_folder).forecast(obs, horizon=25, seed=3).positions
+    forecast = own + 300.0
+    whole = refiner.without("horizon-blend").refine(obs, forecast, seed=3).positions
+    size = np.sort(correction_size(forecast, whole), axis=0)  # (B, 25): how far the Refiner moves each forecast
+    middle = len(size) // 2
+    edge = (size[middle - 1] + size[middle]) / 2  # half the windows on each side at every frame
     gate = TCDGate(tcd=str(tiny_tcd_folder), tcd_sha256=sha256_of(tiny_tcd_folder / "model.safetensors"),
-                   edges=[[50.0] * 25], shares=[[0.5] * 25, [1.0] * 25])
+                   edges=[edge.tolist()], shares=[[0.5] * 25, [1.0] * 25])
     # A zero horizon blend keeps the forecast as it is, so what moves it is the gate alone.
     gated = Refiner(refiner.config.model_copy(update={"horizon_blend": [0.0] * 25, "tcd_gate": gate}), refiner.network)
     assert gated.active_steps() == ["horizon-blend", "tcd-gate"]
-    far, close = own + 1000.0, own + 4.0  # 1.7 m from TCD's forecast, and 7 mm
-    np.testing.assert_allclose(gated.refine(obs, far, seed=3).positions, own, atol=1e-2)
-    np.testing.assert_allclose(gated.refine(obs, close, seed=3).positions, own + 2.0, atol=1e-2)
-    np.testing.assert_allclose(gated.without("tcd-gate").refine(obs, far, seed=3).positions, far, atol=1e-3)
+    above = (correction_size(forecast, whole) > edge)[..., None, None]
+    np.testing.assert_allclose(gated.refine(obs, forecast, seed=3).positions,
+                               np.where(above, own, (own + forecast) / 2), atol=1e-2)
+    np.testing.assert_allclose(gated.without("tcd-gate").refine(obs, forecast, seed=3).positions, forecast, atol=1e-3)
     other = Refiner(gated.config.model_copy(update={"tcd_gate": gate.model_copy(update={"tcd_sha256": "0" * 64})}),
                     refiner.network)
     with pytest.raises(PosefixInputError, match="fitted with TCD weights"):
-        other.refine(obs, far, seed=3)
+        other.refine(obs, forecast, seed=3)
     with pytest.raises(ValueError, match="one more row of shares"):
         TCDGate.model_validate({**gate.model_dump(), "shares": [[1.0] * 25]})
 
@@ -172,10 +177,18 @@ def test_the_gate_sends_a_weak_predictor_to_tcd_and_averages_an_equal_one():
     truth = rng.normal(0, 100, (400, 5, 4, 3))
     tcd = truth + rng.normal(0, 10, truth.shape)
     equal, weak = truth + rng.normal(0, 10, truth.shape), truth + rng.normal(0, 80, truth.shape)
-    edges, shares, ratios = choose_gate({"equal": equal, "weak": weak}, tcd, truth, 2, np.linspace(0, 1, 11))
-    assert edges.shape == (1, 5) and shares.shape == (2, 5)
+    # The Refiner corrected the weak forecasts more: 20-40 mm against 0-10.
+    sizes = {"equal": rng.uniform(0, 10, (400, 5)), "weak": rng.uniform(20, 40, (400, 5))}
+    edges, shares, ratios = choose_gate({"equal": equal, "weak": weak}, sizes, tcd, truth, 2, np.linspace(0, 1, 11))
+    assert edges.shape == (1, 5) and shares.shape == (2, 5) and (10 <= edges).all() and (edges <= 20).all()
     np.testing.assert_allclose(shares, [[0.5] * 5, [1.0] * 5])  # the mean of two equal forecasts; the weak one drops
     assert max(ratios["equal"]) < 0.8 and max(ratios["weak"]) == pytest.approx(1.0)  # below the better of the two
+
+    # Sizes that do not tell them apart: one share for both, as close to TCD as leaves the equal one no worse than it was
+    # (the weak one alone is 8 times TCD's error).
+    blind = {"equal": rng.uniform(0, 10, (400, 5)), "weak": rng.uniform(0, 10, (400, 5))}
+    _, shares, ratios = choose_gate({"equal": equal, "weak": weak}, blind, tcd, truth, 1, np.linspace(0, 1, 11))
+    assert (shares >= 0.8).all() and max(ratios["equal"]) <= 1.001 and max(ratios["weak"]) < 1.25
 
 
 def test_the_forecast_benchmark_shows_what_the_blend_buys(tiny_refiner, data_root):

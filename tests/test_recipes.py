@@ -277,7 +277,7 @@ def test_refiner_card_sets_each_predictor_beside_its_refined_rows(few_h36m, tmp_
     result = CliRunner().invoke(app, ["card", str(final), "--forecast", str(tmp_path / "forecast.json")])
     assert result.exit_code == 0, result.output
     card = (final / "CARD.md").read_text()
-    assert "## TCD gate" in card and "| share, disagreement bin 2 of 2 | 0.90 |" in card and "| bin edge 1 (mm) | 30.00 |" in card
+    assert "## TCD gate" in card and "| share, correction-size bin 2 of 2 | 0.90 |" in card and "| bin edge 1 (mm) | 30.00 |" in card
     assert "| mlp: error / the better of refined and TCD (validation) | 0.97 |" in card
     assert "| mlp + refiner without tcd-gate | 99.5 |" in card
 

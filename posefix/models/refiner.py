@@ -11,8 +11,9 @@ one as a hint; small strengths stay close to it. A fitted ``horizon_blend`` then
 keeps, at each future frame, only the share of the correction that helped the
 predictors it was fitted on (posefix.train.horizon_blend). A fitted ``tcd_gate``
 last moves the refined forecast toward TCD's own forecast of the observation, by a
-share looked up per future frame from how far the two disagree: a forecast far
-from TCD's comes from a weak predictor (posefix.train.tcd_gate).
+share looked up per future frame from the size of the Refiner's whole correction
+there (before the blend): a forecast the Refiner would move far is likely a weak
+predictor's (posefix.train.tcd_gate).
 """
 
 from __future__ import annotations
@@ -43,14 +44,15 @@ class RefinerNormalisation(BaseModel):
 
 
 class TCDGate(BaseModel):
-    """Per future frame, the share of the way from the refined forecast to TCD's, by their disagreement."""
+    """Per future frame, the share of the way from the refined forecast to TCD's, by the size of the Refiner's
+    whole correction of the forecast (before any horizon blend)."""
 
     model_config = ConfigDict(extra="forbid")
 
     tcd: str = Field(description="the TCD forecaster (name or folder) whose forecast the refined one is moved toward")
     tcd_sha256: str = Field(pattern=r"^[0-9a-f]{64}$", description="the sha256 of that TCD's weights")
-    edges: list[list[float]] = Field(description="[bin edge][future frame] disagreement (mm, mean over joints) "
-                                     "between the bins, increasing")
+    edges: list[list[float]] = Field(description="[bin edge][future frame] size of the correction (mm, mean over "
+                                     "joints) between the bins, increasing")
     shares: list[list[float]] = Field(description="[bin][future frame] share of the way to TCD's forecast, in [0, 1]")
     fitted_on: dict = Field({}, description="what the shares were chosen on (posefix.train.tcd_gate)")
 
@@ -65,19 +67,24 @@ class TCDGate(BaseModel):
             raise ValueError("tcd_gate edges must increase from one row to the next")
         return self
 
-    def share(self, disagreement: np.ndarray) -> np.ndarray:
+    def share(self, correction: np.ndarray) -> np.ndarray:
         """(B, F') mm -> (B, F') shares; frames beyond the fitted ones use the last fitted frame's."""
         return gate_share(np.asarray(self.edges, np.float64).reshape(len(self.edges), len(self.shares[0])),
-                          np.asarray(self.shares, np.float32), disagreement)
+                          np.asarray(self.shares, np.float32), correction)
 
 
-def gate_share(edges: np.ndarray, shares: np.ndarray, disagreement: np.ndarray) -> np.ndarray:
-    """Edges (K, F), shares (K + 1, F), disagreement (B, F') mm -> (B, F') the share of each window's bin."""
-    out = np.empty(disagreement.shape, np.float32)
-    for f in range(disagreement.shape[1]):
+def gate_share(edges: np.ndarray, shares: np.ndarray, correction: np.ndarray) -> np.ndarray:
+    """Edges (K, F), shares (K + 1, F), correction size (B, F') mm -> (B, F') the share of each window's bin."""
+    out = np.empty(correction.shape, np.float32)
+    for f in range(correction.shape[1]):
         k = min(f, shares.shape[1] - 1)
-        out[:, f] = shares[np.searchsorted(edges[:, k], disagreement[:, f], side="right"), k]
+        out[:, f] = shares[np.searchsorted(edges[:, k], correction[:, f], side="right"), k]
     return out
+
+
+def correction_size(forecast: np.ndarray, refined: np.ndarray) -> np.ndarray:
+    """(B, F, J, 3) twice -> (B, F) mm: how far the refined forecast is from the forecast, mean over joints."""
+    return np.linalg.norm(refined - forecast, axis=-1).mean(axis=-1)
 
 
 class RefinerConfig(DiffusionModelConfig):
@@ -90,8 +97,8 @@ class RefinerConfig(DiffusionModelConfig):
     forecasts: list[str] = Field(default_factory=list, description="the forecasts it was trained to refine")
     horizon_blend: list[float] | None = Field(None, description="per future frame, the share of the correction kept "
                                               "(fitted on validation windows; None: all of it)")
-    tcd_gate: TCDGate | None = Field(None, description="moves the refined forecast toward TCD's by their disagreement "
-                                     "(fitted on validation windows; None: not at all)")
+    tcd_gate: TCDGate | None = Field(None, description="moves the refined forecast toward TCD's by the size of "
+                                     "the Refiner's correction (fitted on validation windows; None: not at all)")
 
     @model_validator(mode="after")
     def _blend_per_future_frame(self) -> RefinerConfig:
@@ -152,11 +159,11 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
             self._tcd = TCD.from_pretrained(folder)
         return self._tcd
 
-    def _gated(self, context: np.ndarray, draws: np.ndarray, seed: int | None) -> np.ndarray:
-        """Samples (S, B, H, J, 3) moved toward TCD's forecast of ``context`` by the gate's shares."""
+    def _gated(self, context: np.ndarray, draws: np.ndarray, size: np.ndarray, seed: int | None) -> np.ndarray:
+        """Samples (S, B, H, J, 3) moved toward TCD's forecast of ``context`` by the gate's shares for the
+        correction sizes (B, H)."""
         tcd = self.gate_tcd().forecast(context, horizon=draws.shape[2], seed=seed).positions
-        disagreement = np.linalg.norm(draws.mean(axis=0) - tcd, axis=-1).mean(axis=-1)  # (B, H)
-        share = self.config.tcd_gate.share(disagreement)[None, :, :, None, None]
+        share = self.config.tcd_gate.share(size)[None, :, :, None, None]
         return draws + share * (tcd[None] - draws)
 
     # --- the conditioning window (shared with training) ---
@@ -172,7 +179,8 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
 
     @torch.inference_mode()
     def _sample(self, observed: np.ndarray, forecast: np.ndarray, strength, steps, samples, generator) -> np.ndarray:
-        """One window per row: observed (N, O, J, 3), forecast (N, F, J, 3) -> samples (S, N, F, J, 3)."""
+        """One window per row: observed (N, O, J, 3), forecast (N, F, J, 3) -> the whole correction of each
+        sample (S, N, F, J, 3), before any horizon blend."""
         obs = torch.from_numpy(observed).repeat(samples, 1, 1, 1)
         fut = torch.from_numpy(forecast).repeat(samples, 1, 1, 1)
         guess, mask, confidence = self.window_condition(obs, fut)
@@ -182,10 +190,7 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
         _, noise_level = self.schedule.signal_and_noise(torch.tensor([start]))
         x = noise_level * torch.randn(guess.shape, generator=generator)
         residual = sampler.sample(lambda x_t, t: self.predict_clean(x_t, t, guess, mask, confidence), x, generator)
-        correction = (self._scale * residual)[:, self.config.observed:].numpy().reshape((samples,) + forecast.shape)
-        if self.blend:
-            correction *= np.asarray(self.config.horizon_blend, np.float32)[:, None, None]
-        return forecast[None] + correction
+        return (self._scale * residual)[:, self.config.observed:].numpy().reshape((samples,) + forecast.shape)
 
     # --- public API ---
     def refine(self, observed, forecast, *, fps: float | None = None, seed: int | None = None,
@@ -204,17 +209,21 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
             raise PosefixInputError(f"steps must be between 1 and {self.config.diffusion_steps}, got {steps}")
         generator = torch.Generator().manual_seed(seed) if seed is not None else None
         context = _last_frames(obs, self.config.observed)
-        pieces = []
+        blend = np.asarray(self.config.horizon_blend if self.blend else [1.0] * self.config.future, np.float32)
+        pieces, sizes = [], []
         for begin in range(0, fut.shape[1], self.config.future):
             chunk = fut[:, begin:begin + self.config.future]
             padded = _last_frames(chunk[:, ::-1], self.config.future)[:, ::-1]  # a short last chunk is held
-            draws = self._sample(np.ascontiguousarray(context), np.ascontiguousarray(padded), strength, steps, samples,
-                                 generator)[:, :, : chunk.shape[1]]
+            correction = self._sample(np.ascontiguousarray(context), np.ascontiguousarray(padded), strength, steps,
+                                      samples, generator)[:, :, : chunk.shape[1]]
+            sizes.append(correction_size(chunk, chunk + correction.mean(axis=0)))
+            draws = chunk[None] + correction * blend[: chunk.shape[1], None, None]
             pieces.append(draws)
             context = _last_frames(np.concatenate([context, draws.mean(axis=0)], axis=1), self.config.observed)
         draws = np.concatenate(pieces, axis=2).astype(np.float32)
         if self.gate:
-            draws = self._gated(_last_frames(obs, self.config.observed), draws, seed).astype(np.float32)
+            size = np.concatenate(sizes, axis=1)
+            draws = self._gated(_last_frames(obs, self.config.observed), draws, size, seed).astype(np.float32)
         check_output(draws, "the Refiner")
         result = RefineResult(positions=draws.mean(axis=0), samples=draws)
         return RefineResult(result.positions[0], result.samples[:, 0]) if single else result

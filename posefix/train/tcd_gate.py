@@ -2,15 +2,17 @@
 train-split files the Refiner held out of its training.
 
 The predictors fitted on forecast every validation window; the Refiner refines each forecast (with its horizon
-blend) and TCD forecasts the same observation. At each future frame the windows are binned by how far the refined
-forecast is from TCD's (quantiles of that distance over every predictor's windows), and each bin gets the share of
-the way to TCD's forecast, among evenly spaced ones from 0 to 1, whose worst error relative to the better of its two
-ends (the refined forecast, TCD's), over the predictors with windows in the bin, is lowest: a weak predictor's
-forecasts, far from TCD's, move to TCD's, and close ones are averaged with it where that beats both.
+blend) and TCD forecasts the same observation. At each future frame the windows are binned by the size of the
+Refiner's whole correction of the forecast (quantiles over every predictor's windows): it is the sign of a weak
+predictor that the Refiner sees without being told which one made the forecast. The bins' shares of the way to TCD's
+forecast, among evenly spaced ones from 0 to 1, are chosen together: of the combinations that leave no predictor, over
+all its windows, worse than its refined forecast alone, the one whose worst predictor has the lowest error relative
+to the better of the refined forecast and TCD's (ties: the lowest mean over predictors).
 """
 
 from __future__ import annotations
 
+import itertools
 import time
 from pathlib import Path
 
@@ -20,7 +22,7 @@ from pydantic import ConfigDict, Field
 
 from posefix.errors import PosefixInputError
 from posefix.hub import WEIGHTS, resolve, sha256_of
-from posefix.models.refiner import GATE_STEP, Refiner, TCDGate, gate_share
+from posefix.models.refiner import BLEND_STEP, GATE_STEP, Refiner, TCDGate, correction_size, gate_share
 from posefix.models.tcd import TCD
 from posefix.train.forecasts import forecast_sources
 from posefix.train.horizon_blend import RefinerStepFitConfig, refiner_validation_windows
@@ -31,35 +33,40 @@ class FitTCDGateConfig(RefinerStepFitConfig):
     model_config = ConfigDict(extra="forbid")
 
     tcd: str = Field(description="the TCD forecaster to move toward (name or folder)")
-    bins: int = Field(4, ge=1, description="disagreement bins at each future frame (quantiles over the windows)")
+    bins: int = Field(3, ge=1, le=4, description="correction-size bins at each future frame (quantiles over the windows); "
+                      "every combination of their shares is tried")
 
 
-def choose_gate(refined: dict[str, np.ndarray], tcd: np.ndarray, truth: np.ndarray, bins: int,
-                shares: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, list[float]]]:
+def choose_gate(refined: dict[str, np.ndarray], sizes: dict[str, np.ndarray], tcd: np.ndarray, truth: np.ndarray,
+                bins: int, shares: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, list[float]]]:
     """Edges (bins - 1, F), shares (bins, F) and, per predictor, its error with the gate relative to the better of
-    refined and TCD alone at each frame (over all its windows)."""
-    distance = {name: np.linalg.norm(r - tcd, axis=-1).mean(axis=-1) for name, r in refined.items()}  # (N, F)
+    refined and TCD alone at each frame (over all its windows). ``sizes``: per predictor, (N, F) mm, the size of the
+    Refiner's whole correction (posefix.models.refiner.correction_size)."""
     frames = truth.shape[1]
-    pooled = np.concatenate(list(distance.values()))
+    pooled = np.concatenate(list(sizes.values()))
     edges = np.quantile(pooled, np.linspace(0, 1, bins + 1)[1:-1], axis=0) if bins > 1 else np.zeros((0, frames))
+    combos = np.array(list(itertools.product(range(len(shares)), repeat=bins)))  # (C, bins) share indices
     chosen = np.zeros((bins, frames))
     for f in range(frames):
-        worst = np.zeros((bins, len(shares)))
+        error_by_combo, ends = [], []  # per predictor, (C,): its mean error with each combination; (2,): at shares 0, 1
         for name, r in refined.items():
-            where = np.searchsorted(edges[:, f], distance[name][:, f], side="right")
-            for b in range(bins):
-                rows = where == b
-                if rows.any():
-                    error = np.stack([np.linalg.norm(r[rows, f] + w * (tcd[rows, f] - r[rows, f]) - truth[rows, f],
-                                                     axis=-1).mean() for w in shares])
-                    worst[b] = np.maximum(worst[b], error / max(min(error[0], error[-1]), 1e-9))
-        chosen[:, f] = shares[worst.argmin(axis=1)]
+            where = np.searchsorted(edges[:, f], sizes[name][:, f], side="right")
+            error = np.stack([np.linalg.norm(r[:, f] + w * (tcd[:, f] - r[:, f]) - truth[:, f], axis=-1).mean(axis=-1)
+                              for w in shares], axis=1)  # (N, shares)
+            by_bin = np.stack([error[where == b].sum(axis=0) for b in range(bins)]) / len(r)
+            error_by_combo.append(by_bin[np.arange(bins), combos].sum(axis=1))
+            ends.append([error[:, 0].mean(), error[:, -1].mean()])
+        error_by_combo, ends = np.stack(error_by_combo), np.maximum(np.asarray(ends), 1e-9)
+        ratio = error_by_combo / ends.min(axis=1, keepdims=True)
+        kept = (error_by_combo / ends[:, :1]).max(axis=0).round(4) <= 1.0  # no predictor worse than refined alone
+        best = np.lexsort((ratio.mean(axis=0), ratio.max(axis=0).round(4), ~kept))[0]
+        chosen[:, f] = shares[combos[best]]
     ratios = {}
     for name, r in refined.items():
-        share = gate_share(edges, chosen, distance[name])[..., None, None]
+        share = gate_share(edges, chosen, sizes[name])[..., None, None]
         gated = np.linalg.norm(r + share * (tcd - r) - truth, axis=-1).mean(axis=(0, 2))
-        best = np.minimum(np.linalg.norm(r - truth, axis=-1).mean(axis=(0, 2)), np.linalg.norm(tcd - truth, axis=-1).mean(axis=(0, 2)))
-        ratios[name] = (gated / np.maximum(best, 1e-9)).round(4).tolist()
+        better = np.minimum(np.linalg.norm(r - truth, axis=-1).mean(axis=(0, 2)), np.linalg.norm(tcd - truth, axis=-1).mean(axis=(0, 2)))
+        ratios[name] = (gated / np.maximum(better, 1e-9)).round(4).tolist()
     return edges, chosen, ratios
 
 
@@ -79,12 +86,17 @@ def fit_tcd_gate(config: FitTCDGateConfig, *, progress: bool = True) -> Path:
                            label="forecasting for the TCD gate")
     tcd_forecast = tcd.forecast(past, horizon=truth.shape[1], seed=config.seed).positions
     bar.update(1, float(np.linalg.norm(tcd_forecast[:, -1] - truth[:, -1], axis=-1).mean()))
-    refined = {}
+    whole = base.without(BLEND_STEP)
+    blend = np.asarray(base.config.horizon_blend or [1.0] * truth.shape[1], np.float32)[:, None, None]
+    refined, sizes = {}, {}
     for name, forecast in sources.items():
-        refined[name] = base.refine(past, forecast(past, truth, rng), seed=config.seed).positions
+        raw = forecast(past, truth, rng)
+        corrected = whole.refine(past, raw, seed=config.seed).positions
+        sizes[name] = correction_size(raw, corrected)
+        refined[name] = raw + blend * (corrected - raw)  # one chunk: the blend scales the correction frame by frame
         bar.update(1, float(np.linalg.norm(refined[name][:, -1] - truth[:, -1], axis=-1).mean()))
     bar.close()
-    edges, shares, ratios = choose_gate(refined, tcd_forecast, truth, config.bins, np.linspace(0.0, 1.0, config.shares))
+    edges, shares, ratios = choose_gate(refined, sizes, tcd_forecast, truth, config.bins, np.linspace(0.0, 1.0, config.shares))
     record = {"windows": described,
               "forecasts": list(sources), "error_ratio_to_better_by_frame": ratios,
               "wall_time_s": round(time.time() - start, 1), "tcd": str(config.tcd)}
