@@ -419,9 +419,9 @@ Last, the refined forecast moves toward the forecast of TCD (`{gate['tcd']}`, we
 by a share looked up per future frame from the size of the Refiner's whole correction of the forecast (before the
 horizon blend; mean over joints, in bins): a forecast the Refiner would move far is likely a weak predictor's and
 goes to TCD's, one it leaves nearly alone is kept or averaged with TCD's. The bins' shares, of 0 to 1 in steps, are
-the combination whose worst predictor of {', '.join(fitted.get('forecasts', []))}, over all its windows, has the
-lowest error relative to the better of its two ends on {fitted.get('windows', 'validation windows')}. Refining then
-costs a TCD forecast as well.
+chosen together on {fitted.get('windows', 'validation windows')}: of the combinations that leave none of
+{', '.join(fitted.get('forecasts', []))} worse than its refined forecast, the one whose worst predictor has the lowest
+error relative to the better of the refined forecast and TCD's. Refining then costs a TCD forecast as well.
 
 {markdown_table(rows, 'method', 'metric', '{:.2f}')}
 """
