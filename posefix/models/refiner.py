@@ -136,6 +136,10 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
         """The fitted inference steps this Refiner runs, in order."""
         return [step for step, on in ((BLEND_STEP, self.blend), (GATE_STEP, self.gate)) if on]
 
+    def correction_kept(self) -> np.ndarray:
+        """(F,) share of the correction kept at each future frame: the horizon blend's, or all of it."""
+        return np.asarray(self.config.horizon_blend if self.blend else [1.0] * self.config.future, np.float32)
+
     def without(self, step: str) -> Refiner:
         """A copy without one inference step (the same network): what the step buys."""
         if step not in (BLEND_STEP, GATE_STEP):
@@ -209,14 +213,15 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
             raise PosefixInputError(f"steps must be between 1 and {self.config.diffusion_steps}, got {steps}")
         generator = torch.Generator().manual_seed(seed) if seed is not None else None
         context = _last_frames(obs, self.config.observed)
-        blend = np.asarray(self.config.horizon_blend if self.blend else [1.0] * self.config.future, np.float32)
+        blend = self.correction_kept()
         pieces, sizes = [], []
         for begin in range(0, fut.shape[1], self.config.future):
             chunk = fut[:, begin:begin + self.config.future]
             padded = _last_frames(chunk[:, ::-1], self.config.future)[:, ::-1]  # a short last chunk is held
             correction = self._sample(np.ascontiguousarray(context), np.ascontiguousarray(padded), strength, steps,
                                       samples, generator)[:, :, : chunk.shape[1]]
-            sizes.append(correction_size(chunk, chunk + correction.mean(axis=0)))
+            if self.gate:  # the gate reads the whole correction's size
+                sizes.append(correction_size(chunk, chunk + correction.mean(axis=0)))
             draws = chunk[None] + correction * blend[: chunk.shape[1], None, None]
             pieces.append(draws)
             context = _last_frames(np.concatenate([context, draws.mean(axis=0)], axis=1), self.config.observed)

@@ -87,7 +87,7 @@ def fit_tcd_gate(config: FitTCDGateConfig, *, progress: bool = True) -> Path:
     tcd_forecast = tcd.forecast(past, horizon=truth.shape[1], seed=config.seed).positions
     bar.update(1, float(np.linalg.norm(tcd_forecast[:, -1] - truth[:, -1], axis=-1).mean()))
     whole = base.without(BLEND_STEP)
-    blend = np.asarray(base.config.horizon_blend or [1.0] * truth.shape[1], np.float32)[:, None, None]
+    blend = base.correction_kept()[:, None, None]
     refined, sizes = {}, {}
     for name, forecast in sources.items():
         raw = forecast(past, truth, rng)
