@@ -412,6 +412,10 @@ error ratio (refined / the predictor alone) over {', '.join(fitted.get('forecast
         fitted = gate.get("fitted_on", {})
         rows += [{"method": f"{name}: error / the better of refined and TCD (validation)", "metric": shown[t], "value": ratios[t]}
                  for name, ratios in fitted.get("error_ratio_to_better_by_frame", {}).items() for t in shown]
+        rows += [{"method": f"share for `{key}` when named", "metric": shown[t], "value": own[t]}
+                 for key, own in gate.get("predictors", {}).items() for t in shown]
+        rows += [{"method": f"{name} with its own shares: error / the better (validation)", "metric": shown[t], "value": ratios[t]}
+                 for name, ratios in fitted.get("error_ratio_to_better_by_frame_own_shares", {}).items() for t in shown]
         gate_text = f"""
 ## TCD gate (`without tcd-gate` rows: the same Refiner without it)
 
@@ -421,7 +425,9 @@ horizon blend; mean over joints, in bins): a forecast the Refiner would move far
 goes to TCD's, one it leaves nearly alone is kept or averaged with TCD's. The bins' shares, of 0 to 1 in steps, are
 chosen together on {fitted.get('windows', 'validation windows')}: of the combinations that leave none of
 {', '.join(fitted.get('forecasts', []))} worse than its refined forecast, the one whose worst predictor has the lowest
-error relative to the better of the refined forecast and TCD's. Refining then costs a TCD forecast as well.
+error relative to the better of the refined forecast and TCD's. A caller that names its predictor (a `Pipeline`
+does, by `posefix.stages.predictor_key`) gets, for one of those predictors, shares of its own instead: at each
+future frame the share with that predictor's lowest error there. Refining then costs a TCD forecast as well.
 
 {markdown_table(rows, 'method', 'metric', '{:.2f}')}
 """

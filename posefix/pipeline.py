@@ -11,7 +11,7 @@ import torch
 from posefix.baselines import interpolate_missing
 from posefix.errors import PosefixInputError
 from posefix.sequence import Sequence
-from posefix.stages import MaskAwarePredictor, Predictor, RefineStage, RepairStage
+from posefix.stages import MaskAwarePredictor, Predictor, RefineStage, RepairStage, predictor_key
 from posefix.validate import check_confidence, check_count, check_fps, check_mask, check_output, check_positions, check_seed
 
 
@@ -133,7 +133,9 @@ class Pipeline:
                 timings["predictor"] = time.perf_counter() - start
             if self.post is not None:
                 start = time.perf_counter()
-                out = self.post.refine(repaired, forecast, fps=rate, seed=seed)
+                # A refine stage fitted per predictor is told which one made the forecast.
+                named = {"predictor": predictor_key(self.predictor)} if "predictor" in self.post.options else {}
+                out = self.post.refine(repaired, forecast, fps=rate, seed=seed, **named)
                 refined, refined_samples = np.asarray(out.positions, dtype=np.float32), out.samples
                 check_output(refined, type(self.post).__name__, forecast.shape)
                 timings["post"] = time.perf_counter() - start

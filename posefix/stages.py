@@ -164,6 +164,15 @@ class Predictor(Protocol):
         ...
 
 
+def predictor_key(predictor) -> str:
+    """How a refine stage fitted per predictor names one: its ``name`` (else its class's), and for a model that
+    records the sha256 of its weights, the first 12 hex digits of it (the same network with other weights is
+    another predictor)."""
+    name = getattr(predictor, "name", None) or type(predictor).__name__
+    weights = getattr(getattr(predictor, "config", None), "weights_sha256", None)
+    return f"{name}@{weights[:12]}" if isinstance(weights, str) and weights else str(name)
+
+
 @runtime_checkable
 class MaskAwarePredictor(Predictor, Protocol):
     """A predictor that reads incomplete observations itself (TCD): with ``reads_missing`` True, a Pipeline

@@ -147,6 +147,21 @@ def test_a_tcd_gate_moves_a_forecast_the_refiner_corrects_most_to_tcds(tiny_refi
     with pytest.raises(ValueError, match="one more row of shares"):
         TCDGate.model_validate({**gate.model_dump(), "shares": [[1.0] * 25]})
 
+    # Shares of a named predictor's own replace the bins for it, in a Pipeline too; other callers keep the bins.
+    from posefix.adapters import ZeroVelocity
+    from posefix.pipeline import Pipeline
+
+    named = Refiner(gated.config.model_copy(update={"tcd_gate": gate.model_copy(update={"predictors": {"zero-velocity": [0.0] * 25}})}),
+                    refiner.network)
+    np.testing.assert_allclose(named.refine(obs, forecast, seed=3, predictor="zero-velocity").positions, forecast, atol=1e-3)
+    np.testing.assert_allclose(named.refine(obs, forecast, seed=3, predictor="other").positions,
+                               np.where(above, own, (own + forecast) / 2), atol=1e-2)
+    held = np.repeat(obs[:, -1:], 25, axis=1)
+    piped = Pipeline(predictor=ZeroVelocity(skeleton="cmu25"), post=named)(obs, horizon=25, seed=3)
+    np.testing.assert_allclose(piped.refined, held, atol=1e-3)
+    with pytest.raises(ValueError, match="one share in"):
+        TCDGate.model_validate({**gate.model_dump(), "predictors": {"zero-velocity": [0.5] * 24}})
+
 
 def test_fitting_a_tcd_gate_writes_a_refiner_that_names_its_tcd(tiny_refiner, tiny_tcd_folder, data_root, windows, tmp_path):
     from posefix.hub import sha256_of
@@ -164,6 +179,8 @@ def test_fitting_a_tcd_gate_writes_a_refiner_that_names_its_tcd(tiny_refiner, ti
     gate = gated.config.tcd_gate
     assert gate.tcd_sha256 == sha256_of(tiny_tcd_folder / "model.safetensors") and len(gate.shares) == 2
     assert set(gate.fitted_on["error_ratio_to_better_by_frame"]) == {"zero-velocity", "constant-velocity"}
+    assert set(gate.predictors) == {"zero-velocity", "constant-velocity"}  # their predictor keys
+    assert all(max(r) <= 1.0 + 1e-4 for r in gate.fitted_on["error_ratio_to_better_by_frame_own_shares"].values())
     assert "train-split files held out" in gate.fitted_on["windows"]
     held_pose = np.repeat(windows[:, 49:50], 25, axis=1)
     assert gated.active_steps()[-1] == "tcd-gate"
@@ -189,6 +206,36 @@ def test_the_gate_sends_a_weak_predictor_to_tcd_and_averages_an_equal_one():
     blind = {"equal": rng.uniform(0, 10, (400, 5)), "weak": rng.uniform(0, 10, (400, 5))}
     _, shares, ratios = choose_gate({"equal": equal, "weak": weak}, blind, tcd, truth, 1, np.linspace(0, 1, 11))
     assert (shares >= 0.8).all() and max(ratios["equal"]) <= 1.001 and max(ratios["weak"]) < 1.25
+
+
+def test_a_predictors_own_shares_are_its_best_share_of_the_way_to_tcd():
+    from posefix.train.tcd_gate import choose_predictor_shares
+
+    rng = np.random.default_rng(1)
+    truth = rng.normal(0, 100, (400, 5, 4, 3))
+    tcd = truth + rng.normal(0, 10, truth.shape)
+    refined = {"equal": truth + rng.normal(0, 10, truth.shape), "weak": truth + rng.normal(0, 80, truth.shape),
+               "strong": truth + rng.normal(0, 1, truth.shape)}
+    shares, ratios = choose_predictor_shares(refined, tcd, truth, np.linspace(0, 1, 11))
+    np.testing.assert_allclose(shares["equal"], [0.5] * 5)  # averaging two equal, independent errors
+    assert min(shares["weak"]) >= 0.9 and max(shares["strong"]) <= 0.1
+    assert max(ratios["equal"]) < 0.8 and all(max(r) <= 1.0 for r in ratios.values())
+
+
+def test_a_predictor_key_names_the_weights_of_a_model():
+    from posefix.adapters import ZeroVelocity
+    from posefix.models.forecaster import ForecasterConfig, MLPForecaster
+    from posefix.stages import predictor_key
+
+    assert predictor_key(ZeroVelocity(skeleton="cmu25")) == "zero-velocity"
+    mlp = MLPForecaster(ForecasterConfig(width=8, depth=1, weights_sha256="ab" * 32))
+    assert predictor_key(mlp) == "mlp@" + "ab" * 6
+    assert predictor_key(MLPForecaster(ForecasterConfig(width=8, depth=1))) == "mlp"
+
+    class Anonymous:
+        pass
+
+    assert predictor_key(Anonymous()) == "Anonymous"
 
 
 def test_the_forecast_benchmark_shows_what_the_blend_buys(tiny_refiner, data_root):

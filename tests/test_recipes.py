@@ -270,7 +270,9 @@ def test_refiner_card_sets_each_predictor_beside_its_refined_rows(few_h36m, tmp_
     # A Refiner with a TCD gate: the card shows each bin's share at the benchmark's horizons.
     config = json.loads((final / "config.json").read_text())
     config["tcd_gate"] = {"tcd": "h36m22-tcd", "tcd_sha256": "0" * 64, "edges": [[30.0] * 25], "shares": [[0.4] * 25, [0.9] * 25],
-                          "fitted_on": {"forecasts": ["mlp"], "windows": "10 windows", "error_ratio_to_better_by_frame": {"mlp": [0.97] * 25}}}
+                          "predictors": {"mlp@0123456789ab": [0.25] * 25},
+                          "fitted_on": {"forecasts": ["mlp"], "windows": "10 windows", "error_ratio_to_better_by_frame": {"mlp": [0.97] * 25},
+                                        "error_ratio_to_better_by_frame_own_shares": {"mlp": [0.95] * 25}}}
     (final / "config.json").write_text(json.dumps(config))
     records.append(r("mlp + refiner without tcd-gate", 99.5))
     (tmp_path / "forecast.json").write_text(json.dumps(records))
@@ -279,6 +281,8 @@ def test_refiner_card_sets_each_predictor_beside_its_refined_rows(few_h36m, tmp_
     card = (final / "CARD.md").read_text()
     assert "## TCD gate" in card and "| share, correction-size bin 2 of 2 | 0.90 |" in card and "| bin edge 1 (mm) | 30.00 |" in card
     assert "| mlp: error / the better of refined and TCD (validation) | 0.97 |" in card
+    assert "| share for `mlp@0123456789ab` when named | 0.25 |" in card
+    assert "| mlp with its own shares: error / the better (validation) | 0.95 |" in card
     assert "| mlp + refiner without tcd-gate | 99.5 |" in card
 
 

@@ -21,7 +21,7 @@ from posefix.bench.records import Record
 from posefix.bench.repair import corrupt_windows
 from posefix.corrupt import PATTERNS
 from posefix.pipeline import Pipeline
-from posefix.stages import Predictor, RepairStage
+from posefix.stages import Predictor, RepairStage, predictor_key
 
 REFINED_WITH = "repairer"  # the repair stage the Pre+Post rows use
 
@@ -86,7 +86,8 @@ def run_forecast_bench(
             # What each fitted step buys (the horizon blend, the TCD gate): the same Refiner without it.
             fitted = post.active_steps() if ablate and post is not None and hasattr(post, "active_steps") else []
             for step in fitted:
-                plain = post.without(step).refine(observed, out.forecast, fps=windows.fps, seed=seed)
+                plain = post.without(step).refine(observed, out.forecast, fps=windows.fps, seed=seed,
+                                                  predictor=predictor_key(predictor))
                 scorer.add(condition, f"{prefix}{name} + refiner without {step}", plain.positions,
                            {**stages, "post": out.timings["post"]}, plain.samples)
 

@@ -13,7 +13,8 @@ predictors it was fitted on (posefix.train.horizon_blend). A fitted ``tcd_gate``
 last moves the refined forecast toward TCD's own forecast of the observation, by a
 share looked up per future frame from the size of the Refiner's whole correction
 there (before the blend): a forecast the Refiner would move far is likely a weak
-predictor's (posefix.train.tcd_gate).
+predictor's (posefix.train.tcd_gate). For a predictor it was fitted on, named by the
+caller (a Pipeline names its predictor), the gate has shares of that predictor's own.
 """
 
 from __future__ import annotations
@@ -54,6 +55,9 @@ class TCDGate(BaseModel):
     edges: list[list[float]] = Field(description="[bin edge][future frame] size of the correction (mm, mean over "
                                      "joints) between the bins, increasing")
     shares: list[list[float]] = Field(description="[bin][future frame] share of the way to TCD's forecast, in [0, 1]")
+    predictors: dict[str, list[float]] = Field({}, description="per predictor fitted on, by its key "
+                                               "(posefix.stages.predictor_key): [future frame] share of the way to "
+                                               "TCD's forecast, used instead of the bins when the caller names it")
     fitted_on: dict = Field({}, description="what the shares were chosen on (posefix.train.tcd_gate)")
 
     @model_validator(mode="after")
@@ -63,12 +67,19 @@ class TCDGate(BaseModel):
             raise ValueError("tcd_gate needs one more row of shares than of edges, every row one value a future frame")
         if not all(0.0 <= w <= 1.0 for row in self.shares for w in row):
             raise ValueError("tcd_gate shares must lie in [0, 1]")
+        for key, row in self.predictors.items():
+            if len(row) != len(self.shares[0]) or not all(0.0 <= w <= 1.0 for w in row):
+                raise ValueError(f"tcd_gate predictors[{key!r}] needs one share in [0, 1] a future frame")
         if np.any(np.diff(np.asarray(self.edges, np.float64), axis=0) < 0):
             raise ValueError("tcd_gate edges must increase from one row to the next")
         return self
 
-    def share(self, correction: np.ndarray) -> np.ndarray:
-        """(B, F') mm -> (B, F') shares; frames beyond the fitted ones use the last fitted frame's."""
+    def share(self, correction: np.ndarray, predictor: str | None = None) -> np.ndarray:
+        """(B, F') mm -> (B, F') shares; frames beyond the fitted ones use the last fitted frame's. A predictor the
+        gate was fitted for has its own shares, whatever the correction."""
+        if predictor in self.predictors:
+            row = np.asarray(self.predictors[predictor], np.float32)
+            return np.broadcast_to(row[np.minimum(np.arange(correction.shape[1]), len(row) - 1)], correction.shape).copy()
         return gate_share(np.asarray(self.edges, np.float64).reshape(len(self.edges), len(self.shares[0])),
                           np.asarray(self.shares, np.float32), correction)
 
@@ -117,7 +128,7 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
 
     name = "refiner"
     stochastic = True
-    options = ("strength", "steps", "samples")
+    options = ("strength", "steps", "samples", "predictor")
 
     def __init__(self, config: RefinerConfig, network: torch.nn.Module | None = None):
         self.config = config
@@ -163,11 +174,12 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
             self._tcd = TCD.from_pretrained(folder)
         return self._tcd
 
-    def _gated(self, context: np.ndarray, draws: np.ndarray, size: np.ndarray, seed: int | None) -> np.ndarray:
+    def _gated(self, context: np.ndarray, draws: np.ndarray, size: np.ndarray, seed: int | None,
+               predictor: str | None) -> np.ndarray:
         """Samples (S, B, H, J, 3) moved toward TCD's forecast of ``context`` by the gate's shares for the
-        correction sizes (B, H)."""
+        correction sizes (B, H), or for the predictor named."""
         tcd = self.gate_tcd().forecast(context, horizon=draws.shape[2], seed=seed).positions
-        share = self.config.tcd_gate.share(size)[None, :, :, None, None]
+        share = self.config.tcd_gate.share(size, predictor)[None, :, :, None, None]
         return draws + share * (tcd[None] - draws)
 
     # --- the conditioning window (shared with training) ---
@@ -199,10 +211,12 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
     # --- public API ---
     def refine(self, observed, forecast, *, fps: float | None = None, seed: int | None = None,
                strength: float | None = None, steps: int | None = None, samples: int | None = None,
-               **unknown) -> RefineResult:
+               predictor: str | None = None, **unknown) -> RefineResult:
         """Refine ``forecast`` (B, H, J, 3) given the complete ``observed`` frames (B, O, J, 3), mm,
         at the model's frame rate (``fps``, when given, must be it); (T, J, 3) arrays work too. Forecasts
-        longer than the model's horizon are refined a chunk at a time, each conditioned on the frames before it."""
+        longer than the model's horizon are refined a chunk at a time, each conditioned on the frames before it.
+        ``predictor`` (posefix.stages.predictor_key, as a Pipeline passes it) names who made the forecast: a TCD
+        gate fitted for that predictor uses its own shares."""
         obs, fut, single, seed = self.check_call(observed, forecast, fps, seed, unknown)
         strength = self.config.default_strength if strength is None else float(strength)
         steps = self.config.default_steps if steps is None else check_count(steps, "steps")
@@ -228,7 +242,7 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
         draws = np.concatenate(pieces, axis=2).astype(np.float32)
         if self.gate:
             size = np.concatenate(sizes, axis=1)
-            draws = self._gated(_last_frames(obs, self.config.observed), draws, size, seed).astype(np.float32)
+            draws = self._gated(_last_frames(obs, self.config.observed), draws, size, seed, predictor).astype(np.float32)
         check_output(draws, "the Refiner")
         result = RefineResult(positions=draws.mean(axis=0), samples=draws)
         return RefineResult(result.positions[0], result.samples[:, 0]) if single else result

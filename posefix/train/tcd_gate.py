@@ -7,7 +7,9 @@ Refiner's whole correction of the forecast (quantiles over every predictor's win
 predictor that the Refiner sees without being told which one made the forecast. The bins' shares of the way to TCD's
 forecast, among evenly spaced ones from 0 to 1, are chosen together: of the combinations that leave no predictor, over
 all its windows, worse than its refined forecast alone, the one whose worst predictor has the lowest error relative
-to the better of the refined forecast and TCD's (ties: the lowest mean over predictors).
+to the better of the refined forecast and TCD's (ties: the lowest mean over predictors). For each predictor fitted
+on, the gate also keeps shares of its own (the one with its lowest error at each frame, 0 included), used when the
+caller names the predictor (a Pipeline does).
 """
 
 from __future__ import annotations
@@ -24,7 +26,8 @@ from posefix.errors import PosefixInputError
 from posefix.hub import WEIGHTS, resolve, sha256_of
 from posefix.models.refiner import BLEND_STEP, GATE_STEP, Refiner, TCDGate, correction_size, gate_share
 from posefix.models.tcd import TCD
-from posefix.train.forecasts import forecast_sources
+from posefix.stages import predictor_key
+from posefix.train.forecasts import FAMILY, forecast_sources
 from posefix.train.horizon_blend import RefinerStepFitConfig, refiner_validation_windows
 from posefix.train.progress import TrainingProgress
 
@@ -70,6 +73,29 @@ def choose_gate(refined: dict[str, np.ndarray], sizes: dict[str, np.ndarray], tc
     return edges, chosen, ratios
 
 
+def choose_predictor_shares(refined: dict[str, np.ndarray], tcd: np.ndarray, truth: np.ndarray,
+                            shares: np.ndarray) -> tuple[dict[str, list[float]], dict[str, list[float]]]:
+    """Per predictor, at each future frame, the share of the way from its refined forecast to TCD's with its lowest
+    mean error (the smallest such share; 0 keeps the refined forecast), and that error relative to the better of
+    refined and TCD alone."""
+    chosen, ratios = {}, {}
+    for name, r in refined.items():
+        error = np.stack([np.linalg.norm(r + w * (tcd - r) - truth, axis=-1).mean(axis=(0, 2)) for w in shares])  # (shares, F)
+        best = error.argmin(axis=0)
+        chosen[name] = shares[best].round(4).tolist()
+        better = np.maximum(np.minimum(error[0], error[-1]), 1e-9)
+        ratios[name] = (error[best, np.arange(error.shape[1])] / better).round(4).tolist()
+    return chosen, ratios
+
+
+def predictor_keys(names: list[str], skeleton: str) -> dict[str, str]:
+    """The key (posefix.stages.predictor_key) of each forecast source a Pipeline could name: a built-in or
+    MODULE:FACTORY predictor's own; a family forecast's name."""
+    from posefix.adapters.wrap import load_predictor
+
+    return {name: name if name in FAMILY else predictor_key(load_predictor(name, skeleton=skeleton)) for name in names}
+
+
 def fit_tcd_gate(config: FitTCDGateConfig, *, progress: bool = True) -> Path:
     if config.threads:
         torch.set_num_threads(config.threads)
@@ -96,11 +122,15 @@ def fit_tcd_gate(config: FitTCDGateConfig, *, progress: bool = True) -> Path:
         refined[name] = raw + blend * (corrected - raw)  # one chunk: the blend scales the correction frame by frame
         bar.update(1, float(np.linalg.norm(refined[name][:, -1] - truth[:, -1], axis=-1).mean()))
     bar.close()
-    edges, shares, ratios = choose_gate(refined, sizes, tcd_forecast, truth, config.bins, np.linspace(0.0, 1.0, config.shares))
+    grid = np.linspace(0.0, 1.0, config.shares)
+    edges, shares, ratios = choose_gate(refined, sizes, tcd_forecast, truth, config.bins, grid)
+    own, own_ratios = choose_predictor_shares(refined, tcd_forecast, truth, grid)
+    keys = predictor_keys(list(sources), base.skeleton)
     record = {"windows": described,
               "forecasts": list(sources), "error_ratio_to_better_by_frame": ratios,
+              "error_ratio_to_better_by_frame_own_shares": own_ratios, "predictor_keys": keys,
               "wall_time_s": round(time.time() - start, 1), "tcd": str(config.tcd)}
     gate = TCDGate(tcd=str(config.tcd), tcd_sha256=sha256_of(tcd_folder / WEIGHTS), edges=edges.tolist(),
-                   shares=shares.tolist(), fitted_on=record)
+                   shares=shares.tolist(), predictors={keys[name]: row for name, row in own.items()}, fitted_on=record)
     model = Refiner(base.config.model_copy(update={"tcd_gate": gate}), base.network)
     return model.save_pretrained(Path(config.out))
