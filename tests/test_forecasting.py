@@ -119,7 +119,7 @@ def test_a_horizon_blend_keeps_its_share_of_the_correction_at_each_future_frame(
         refiner.without("rigid-projection")
 
 
-def test_a_tcd_gate_moves_a_forecast_the_refiner_corrects_most_to_tcds(tiny_refiner, tiny_tcd_folder, windows):
+def test_a_tcd_gate_moves_a_forecast_the_refiner_corrects_most_to_tcds(tiny_refiner, tiny_tcd_folder, windows, monkeypatch):
     from posefix.hub import sha256_of
     from posefix.models.refiner import TCDGate, correction_size
 
@@ -159,6 +159,15 @@ def test_a_tcd_gate_moves_a_forecast_the_refiner_corrects_most_to_tcds(tiny_refi
     held = np.repeat(obs[:, -1:], 25, axis=1)
     piped = Pipeline(predictor=ZeroVelocity(skeleton="cmu25"), post=named)(obs, horizon=25, seed=3)
     np.testing.assert_allclose(piped.refined, held, atol=1e-3)
+    # Refining the same observation again (another predictor's forecast) reuses TCD's forecast of it, seeded alike.
+    calls = []
+    forecast_of = TCD.forecast
+    monkeypatch.setattr(TCD, "forecast", lambda self, *a, **k: calls.append(k.get("seed")) or forecast_of(self, *a, **k))
+    for seed, shifted in ((3, forecast), (3, forecast + 5.0), (4, forecast), (None, forecast), (None, forecast)):
+        named.refine(obs, shifted, seed=seed, predictor="other")
+    named.without("horizon-blend").refine(obs, forecast, seed=4)
+    named.refine(obs[::-1].copy(), forecast, seed=4)
+    assert calls == [4, None, None, 4]  # seed 3's was made above; a new seed, unseeded calls and a new observation draw anew
     with pytest.raises(ValueError, match="one share in"):
         TCDGate.model_validate({**gate.model_dump(), "predictors": {"zero-velocity": [0.5] * 24}})
 

@@ -34,7 +34,7 @@ QUICK = {
                         'uncertainty.patterns=["random-joints-0.4"]'],
     "h36m22-mlp": ["forecaster.iterations=3", "forecaster.width=32", "forecaster.depth=1"],
     "h36m22-refiner": ["refiner.iterations=2", "refiner.strength_windows=4", "refiner.strengths=[0.5,1.0]",
-                       "refiner.stride=25", "refiner.phases=[0.0]", "blend.stride=100"],
+                       "refiner.stride=25", "refiner.phases=[0.0]", "blend.stride=100", "gate.stride=100"],
     "h36m22-tcd": ["tcd.short_iterations=2", "tcd.long_iterations=2", "tcd.stride=25", "tcd.phases=[0.0]"],
 }
 LOADERS = {"repairer": Repairer, "refiner": Refiner, "tcd": TCD, "forecaster": MLPForecaster}

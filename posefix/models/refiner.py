@@ -19,6 +19,8 @@ caller (a Pipeline names its predictor), the gate has shares of that predictor's
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -142,6 +144,7 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
         self.blend = config.horizon_blend is not None
         self.gate = config.tcd_gate is not None
         self._tcd = None
+        self._tcd_forecast: dict = {}  # the gate's last TCD forecast, shared with the copies without() makes
 
     def active_steps(self) -> list[str]:
         """The fitted inference steps this Refiner runs, in order."""
@@ -157,6 +160,7 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
             raise PosefixInputError(f"unknown inference step {step!r}; the Refiner has {BLEND_STEP} and {GATE_STEP}")
         copy = Refiner(self.config, self.network)
         copy.blend, copy.gate, copy._tcd = self.blend and step != BLEND_STEP, self.gate and step != GATE_STEP, self._tcd
+        copy._tcd_forecast = self._tcd_forecast
         return copy
 
     def gate_tcd(self):
@@ -178,7 +182,14 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
                predictor: str | None) -> np.ndarray:
         """Samples (S, B, H, J, 3) moved toward TCD's forecast of ``context`` by the gate's shares for the
         correction sizes (B, H), or for the predictor named."""
-        tcd = self.gate_tcd().forecast(context, horizon=draws.shape[2], seed=seed).positions
+        # Refining one observation for several predictors (a benchmark, a comparison) needs TCD's forecast once.
+        key = (hashlib.sha256(np.ascontiguousarray(context).tobytes()).hexdigest(), context.shape, draws.shape[2], seed)
+        if seed is not None and self._tcd_forecast.get("key") == key:
+            tcd = self._tcd_forecast["positions"]
+        else:
+            tcd = self.gate_tcd().forecast(context, horizon=draws.shape[2], seed=seed).positions
+            if seed is not None:  # unseeded calls draw afresh each time
+                self._tcd_forecast.update(key=key, positions=tcd)
         share = self.config.tcd_gate.share(size, predictor)[None, :, :, None, None]
         return draws + share * (tcd[None] - draws)
 
