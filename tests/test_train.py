@@ -230,7 +230,7 @@ def _constant_velocity_windows(rng, count, frames):
     return (start + velocity * np.arange(frames)[None, :, None, None]).astype(np.float32)
 
 
-@pytest.mark.parametrize("options", [{}, {"velocity_weight": 1.0, "horizon_power": 1.0, "ema": 0.9}])
+@pytest.mark.parametrize("options", [{}, {"velocity_weight": 1.0, "horizon_power": 1.0, "ema": 0.9, "time_reversed": True}])
 def test_forecaster_training_learns_to_continue_constant_velocity(options):
     from posefix.models.forecaster import ForecasterConfig, train_forecaster
 

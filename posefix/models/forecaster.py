@@ -124,13 +124,15 @@ def pretrained_mlp(skeleton: str = "cmu25", fps: float = 25.0) -> MLPForecaster:
 
 def train_forecaster(windows: np.ndarray, config: ForecasterConfig, *, iterations: int, batch_size: int = 64,
                      lr: float = 1e-3, seed: int = 0, mirror_perm: np.ndarray | None = None, velocity_weight: float = 0.0,
-                     horizon_power: float = 0.0, ema: float = 0.0, on_step=None, validation: np.ndarray | None = None,
+                     horizon_power: float = 0.0, ema: float = 0.0, time_reversed: bool = False, on_step=None,
+                     validation: np.ndarray | None = None,
                      check_every: int = 0, on_check=None) -> MLPForecaster:
     """Fit on clean (N, L, J, 3) mm windows, L >= observed + future, each batch item read at a random start within
     its window (windows L - observed - future + 1 frames apart then cover every start). The loss is the mean
     per-joint error, future frame h weighted by h ** -horizon_power (mean weight 1: the far frames' large errors
     would otherwise set most of the gradient), plus ``velocity_weight`` times the error of the frame-to-frame
-    motion; with ``ema`` the model returned holds the exponential moving average of the weights. With ``validation``
+    motion; with ``time_reversed`` each batch item is played backward with probability 1/2 (motion read backward is
+    motion too: twice the distinct windows); with ``ema`` the model returned holds the exponential moving average of the weights. With ``validation``
     windows (N, observed + future, J, 3) and ``check_every``, the weights are scored on them every ``check_every``
     steps and at the end (``validation_error``), ``on_check(step, error)`` is told each score, and the best-scoring
     weights are returned: the step count is chosen on held-out motion, not fixed in advance."""
@@ -161,6 +163,9 @@ def train_forecaster(windows: np.ndarray, config: ForecasterConfig, *, iteration
             mirrored = batch[flip][:, :, mirror_perm]
             mirrored[..., 0] *= -1
             batch[flip] = mirrored
+        if time_reversed:
+            backward = rng.random(batch_size) < 0.5
+            batch[backward] = batch[backward][:, ::-1]
         batch = torch.from_numpy(batch)
         observed, future = batch[:, : config.observed], batch[:, config.observed:]
         pred = model.forward_offsets(observed)

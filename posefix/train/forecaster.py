@@ -33,6 +33,7 @@ class TrainForecasterConfig(BaseModel):
     velocity_weight: float = Field(0.0, ge=0, description="weight of the frame-to-frame motion error in the loss")
     horizon_power: float = Field(0.0, ge=0, description="future frame h weighs h ** -horizon_power in the loss")
     ema: float = Field(0.0, ge=0, lt=1, description="decay of the weights' moving average the model keeps (0: none)")
+    time_reversed: bool = Field(False, description="play each training window backward with probability 1/2")
     check_every: int = Field(0, ge=0, description="score the weights on the validation split every this many steps and "
                              "keep the best (0: keep the last)")
     validation_stride: PositiveInt = Field(10, description="frames between the validation windows scored")
@@ -75,7 +76,7 @@ def run(config: TrainForecasterConfig, progress: bool = True) -> Path:
     model = train_forecaster(windows, model_config, iterations=config.iterations, batch_size=config.batch_size, lr=config.lr,
                              seed=config.seed, mirror_perm=skeletons.get(config.skeleton).mirror_permutation(),
                              velocity_weight=config.velocity_weight, horizon_power=config.horizon_power, ema=config.ema,
-                             on_step=on_step, validation=validation, check_every=config.check_every, on_check=on_check)
+                             time_reversed=config.time_reversed, on_step=on_step, validation=validation, check_every=config.check_every, on_check=on_check)
     bar.close()
     log.close()
     model.config = model.config.model_copy(update={"training": {
@@ -83,6 +84,7 @@ def run(config: TrainForecasterConfig, progress: bool = True) -> Path:
                 f"{config.stride}{' (each read at every start within it)' if config.all_starts else ''}, phases {config.phases}, mirrored",
         "iterations": config.iterations, "batch_size": config.batch_size, "seed": config.seed,
         "velocity_weight": config.velocity_weight, "horizon_power": config.horizon_power, "ema": config.ema,
+        **({"time_reversed": True} if config.time_reversed else {}),
         **({"step_choice": {"how": f"mean per-joint error over the 25 future frames of {len(validation)} windows of "
                                   f"{described} (stride {config.validation_stride}); the lowest kept",
                            "checks": checks, "chosen_step": min(checks, key=lambda c: c["error_mm"])["step"]}}
