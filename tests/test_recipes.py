@@ -265,9 +265,13 @@ def test_refiner_card_sets_each_predictor_beside_its_refined_rows(few_h36m, tmp_
     assert len(blend) == 25 and f"| share of the correction kept | {blend[1]:.2f} |" in card  # 80 ms: the 2nd frame
     assert "| mlp: error ratio (validation) |" in card and "windows of the Human3.6M validation split" in card
     assert "A generic Refiner for the `h36m22` skeleton" in card and "Human3.6M" in card
-    assert "## TCD gate" not in card
+    # The recipe's last stage fits a TCD gate: the card shows its shares at the benchmark's horizons (80 ms: 2nd frame).
+    gate = json.loads((final / "config.json").read_text())["tcd_gate"]
+    assert "## TCD gate" in card and f"| share, correction-size bin 1 of 3 | {gate['shares'][0][1]:.2f} |" in card
+    assert sorted(key.split("@")[0] for key in gate["predictors"]) == ["constant-velocity", "mlp", "zero-velocity"]
+    assert f"| share for `zero-velocity` when named | {gate['predictors']['zero-velocity'][1]:.2f} |" in card
 
-    # A Refiner with a TCD gate: the card shows each bin's share at the benchmark's horizons.
+    # A Refiner with another TCD gate: the card shows each bin's share at the benchmark's horizons.
     config = json.loads((final / "config.json").read_text())
     config["tcd_gate"] = {"tcd": "h36m22-tcd", "tcd_sha256": "0" * 64, "edges": [[30.0] * 25], "shares": [[0.4] * 25, [0.9] * 25],
                           "predictors": {"mlp@0123456789ab": [0.25] * 25},

@@ -97,5 +97,5 @@ def run_forecast_speed_bench(windows: np.ndarray, *, tcd=None, refiner=None, pre
     if refiner is not None:
         held = np.repeat(past[-1:], 25, axis=0)
         add(f"refiner ({refiner.config.default_samples} samples, strength {refiner.config.default_strength})",
-            lambda: refiner.refine(past, held, seed=0))
+            lambda: refiner.refine(past, held))  # unseeded: a TCD gate cannot reuse its forecast of the same observation
     return records
