@@ -125,17 +125,17 @@ def pretrained_mlp(skeleton: str = "cmu25", fps: float = 25.0) -> MLPForecaster:
 def train_forecaster(windows: np.ndarray, config: ForecasterConfig, *, iterations: int, batch_size: int = 64,
                      lr: float = 1e-3, seed: int = 0, mirror_perm: np.ndarray | None = None, velocity_weight: float = 0.0,
                      horizon_power: float = 0.0, ema: float = 0.0, time_reversed: bool = False, on_step=None,
-                     validation: np.ndarray | None = None,
-                     check_every: int = 0, on_check=None) -> MLPForecaster:
+                     validation: np.ndarray | None = None, check_every: int = 0, on_check=None) -> MLPForecaster:
     """Fit on clean (N, L, J, 3) mm windows, L >= observed + future, each batch item read at a random start within
     its window (windows L - observed - future + 1 frames apart then cover every start). The loss is the mean
     per-joint error, future frame h weighted by h ** -horizon_power (mean weight 1: the far frames' large errors
     would otherwise set most of the gradient), plus ``velocity_weight`` times the error of the frame-to-frame
     motion; with ``time_reversed`` each batch item is played backward with probability 1/2 (motion read backward is
-    motion too: twice the distinct windows); with ``ema`` the model returned holds the exponential moving average of the weights. With ``validation``
-    windows (N, observed + future, J, 3) and ``check_every``, the weights are scored on them every ``check_every``
-    steps and at the end (``validation_error``), ``on_check(step, error)`` is told each score, and the best-scoring
-    weights are returned: the step count is chosen on held-out motion, not fixed in advance."""
+    motion too: twice the distinct windows); with ``ema`` the model returned holds the exponential moving average of
+    the weights. With ``validation`` windows (N, observed + future, J, 3) and ``check_every``, the weights are scored
+    on them every ``check_every`` steps and at the end (``validation_error``), ``on_check(step, error)`` is told each
+    score, and the best-scoring weights are returned: the step count is chosen on held-out motion, not fixed in
+    advance."""
     span = config.observed + config.future
     if windows.shape[1] < span:
         raise ValueError(f"training windows of {windows.shape[1]} frames are shorter than {span} observed + future frames")

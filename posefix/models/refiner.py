@@ -79,9 +79,9 @@ class TCDGate(BaseModel):
     def share(self, correction: np.ndarray, predictor: str | None = None) -> np.ndarray:
         """(B, F') mm -> (B, F') shares; frames beyond the fitted ones use the last fitted frame's. A predictor the
         gate was fitted for has its own shares, whatever the correction."""
-        if predictor in self.predictors:
-            row = np.asarray(self.predictors[predictor], np.float32)
-            return np.broadcast_to(row[np.minimum(np.arange(correction.shape[1]), len(row) - 1)], correction.shape).copy()
+        if predictor in self.predictors:  # one bin: no edges
+            own = np.asarray(self.predictors[predictor], np.float32)[None]
+            return gate_share(np.zeros((0, own.shape[1])), own, correction)
         return gate_share(np.asarray(self.edges, np.float64).reshape(len(self.edges), len(self.shares[0])),
                           np.asarray(self.shares, np.float32), correction)
 

@@ -76,7 +76,8 @@ def run(config: TrainForecasterConfig, progress: bool = True) -> Path:
     model = train_forecaster(windows, model_config, iterations=config.iterations, batch_size=config.batch_size, lr=config.lr,
                              seed=config.seed, mirror_perm=skeletons.get(config.skeleton).mirror_permutation(),
                              velocity_weight=config.velocity_weight, horizon_power=config.horizon_power, ema=config.ema,
-                             time_reversed=config.time_reversed, on_step=on_step, validation=validation, check_every=config.check_every, on_check=on_check)
+                             time_reversed=config.time_reversed, on_step=on_step, validation=validation,
+                             check_every=config.check_every, on_check=on_check)
     bar.close()
     log.close()
     model.config = model.config.model_copy(update={"training": {

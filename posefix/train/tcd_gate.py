@@ -40,6 +40,12 @@ class FitTCDGateConfig(RefinerStepFitConfig):
                       "every combination of their shares is tried")
 
 
+def errors_toward_tcd(refined: np.ndarray, tcd: np.ndarray, truth: np.ndarray, shares: np.ndarray) -> np.ndarray:
+    """(N, F, J, 3) refined forecasts -> (N, shares, F) mm: each window's error (mean over joints) at each share of
+    the way from the refined forecast to TCD's."""
+    return np.stack([np.linalg.norm(refined + w * (tcd - refined) - truth, axis=-1).mean(axis=-1) for w in shares], axis=1)
+
+
 def choose_gate(refined: dict[str, np.ndarray], sizes: dict[str, np.ndarray], tcd: np.ndarray, truth: np.ndarray,
                 bins: int, shares: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, list[float]]]:
     """Edges (bins - 1, F), shares (bins, F) and, per predictor, its error with the gate relative to the better of
@@ -50,12 +56,12 @@ def choose_gate(refined: dict[str, np.ndarray], sizes: dict[str, np.ndarray], tc
     edges = np.quantile(pooled, np.linspace(0, 1, bins + 1)[1:-1], axis=0) if bins > 1 else np.zeros((0, frames))
     combos = np.array(list(itertools.product(range(len(shares)), repeat=bins)))  # (C, bins) share indices
     chosen = np.zeros((bins, frames))
+    errors = {name: errors_toward_tcd(r, tcd, truth, shares) for name, r in refined.items()}
     for f in range(frames):
         error_by_combo, ends = [], []  # per predictor, (C,): its mean error with each combination; (2,): at shares 0, 1
         for name, r in refined.items():
             where = np.searchsorted(edges[:, f], sizes[name][:, f], side="right")
-            error = np.stack([np.linalg.norm(r[:, f] + w * (tcd[:, f] - r[:, f]) - truth[:, f], axis=-1).mean(axis=-1)
-                              for w in shares], axis=1)  # (N, shares)
+            error = errors[name][:, :, f]  # (N, shares)
             by_bin = np.stack([error[where == b].sum(axis=0) for b in range(bins)]) / len(r)
             error_by_combo.append(by_bin[np.arange(bins), combos].sum(axis=1))
             ends.append([error[:, 0].mean(), error[:, -1].mean()])
@@ -68,7 +74,8 @@ def choose_gate(refined: dict[str, np.ndarray], sizes: dict[str, np.ndarray], tc
     for name, r in refined.items():
         share = gate_share(edges, chosen, sizes[name])[..., None, None]
         gated = np.linalg.norm(r + share * (tcd - r) - truth, axis=-1).mean(axis=(0, 2))
-        better = np.minimum(np.linalg.norm(r - truth, axis=-1).mean(axis=(0, 2)), np.linalg.norm(tcd - truth, axis=-1).mean(axis=(0, 2)))
+        better = np.minimum(np.linalg.norm(r - truth, axis=-1).mean(axis=(0, 2)),
+                            np.linalg.norm(tcd - truth, axis=-1).mean(axis=(0, 2)))
         ratios[name] = (gated / np.maximum(better, 1e-9)).round(4).tolist()
     return edges, chosen, ratios
 
@@ -80,7 +87,7 @@ def choose_predictor_shares(refined: dict[str, np.ndarray], tcd: np.ndarray, tru
     refined and TCD alone."""
     chosen, ratios = {}, {}
     for name, r in refined.items():
-        error = np.stack([np.linalg.norm(r + w * (tcd - r) - truth, axis=-1).mean(axis=(0, 2)) for w in shares])  # (shares, F)
+        error = errors_toward_tcd(r, tcd, truth, shares).mean(axis=0)  # (shares, F)
         best = error.argmin(axis=0)
         chosen[name] = shares[best].round(4).tolist()
         better = np.maximum(np.minimum(error[0], error[-1]), 1e-9)
