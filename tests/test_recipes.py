@@ -22,7 +22,7 @@ QUICK = {
                        "repairer.depth=1", "repairer.width=32", "sampler.windows=4", "sampler.samplers=[[1,1],[2,2]]",
                        "gap-blend.stride=25", "gap-blend.draws=1", "end-correction.speeds=[1.0]", "end-correction.stride=25", "end-correction.phases=[0.0]",
                        "uncertainty.stride=25", 'uncertainty.patterns=["random-joints-0.4","gauss-25"]', "uncertainty.min_count=5"],
-    "cmu25-mlp": ["forecaster.iterations=3", "forecaster.width=32", "forecaster.depth=1"],
+    "cmu25-mlp": ["forecaster.iterations=3", "forecaster.width=32", 'forecaster.held_out=["soccer/soccer_1"]', "forecaster.depth=1"],
     "cmu25-refiner": ["refiner.iterations=2", "refiner.strength_windows=4", "refiner.strengths=[0.5,1.0]",
                       'refiner.held_out=["soccer/soccer_1"]', "blend.stride=25", "gate.stride=25"],
     "cmu25-tcd": ["tcd.short_iterations=2", "tcd.long_iterations=2"],

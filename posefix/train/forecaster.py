@@ -34,6 +34,8 @@ class TrainForecasterConfig(BaseModel):
     horizon_power: float = Field(0.0, ge=0, description="future frame h weighs h ** -horizon_power in the loss")
     ema: float = Field(0.0, ge=0, lt=1, description="decay of the weights' moving average the model keeps (0: none)")
     time_reversed: bool = Field(False, description="play each training window backward with probability 1/2")
+    held_out: list[str] = Field([], description="train-split files left out of training (e.g. walking/walking_5), so that "
+                                "steps fitted after it on those files (a Refiner's blend and gate) see motion it has not fitted")
     check_every: int = Field(0, ge=0, description="score the weights on the validation split every this many steps and "
                              "keep the best (0: keep the last)")
     validation_stride: PositiveInt = Field(10, description="frames between the validation windows scored")
@@ -49,14 +51,14 @@ def run(config: TrainForecasterConfig, progress: bool = True) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     windows = training_windows(find_root(config.data, config.skeleton, "train"), length=75 + (config.stride - 1 if config.all_starts else 0),
                                stride=config.stride,
-                               phases=config.phases, skeleton=config.skeleton)
+                               phases=config.phases, skeleton=config.skeleton, held_out=config.held_out)
     model_config = ForecasterConfig(skeleton=config.skeleton, width=config.width, depth=config.depth)
     validation, described, checks = None, None, []
     if config.check_every:
-        found = validation_sequences(config.data, config.skeleton, model_config.fps)
+        found = validation_sequences(config.data, config.skeleton, model_config.fps, config.held_out)
         if found is None:
             raise PosefixInputError(f"{config.skeleton} has no validation split to choose the step count on; "
-                                    "set check_every to 0")
+                                    "hold train files out (held_out) or set check_every to 0")
         sequences, described = found
         validation = cut_windows(sequences, model_config.observed + model_config.future, config.validation_stride)
     log = open(out / "train.log", "a")
@@ -86,6 +88,7 @@ def run(config: TrainForecasterConfig, progress: bool = True) -> Path:
         "iterations": config.iterations, "batch_size": config.batch_size, "seed": config.seed,
         "velocity_weight": config.velocity_weight, "horizon_power": config.horizon_power, "ema": config.ema,
         **({"time_reversed": True} if config.time_reversed else {}),
+        **({"held_out": list(config.held_out)} if config.held_out else {}),
         **({"step_choice": {"how": f"mean per-joint error over the 25 future frames of {len(validation)} windows of "
                                   f"{described} (stride {config.validation_stride}); the lowest kept",
                            "checks": checks, "chosen_step": min(checks, key=lambda c: c["error_mm"])["step"]}}
