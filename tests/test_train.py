@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from posefix.errors import PosefixInputError
 from posefix.models import Repairer
 from posefix.train.repairer import TrainConfig, train_repairer
 
@@ -185,7 +186,6 @@ def test_speed_augmentation_plays_the_same_motion_faster(data_root):
 
 
 def test_held_out_files_are_left_out_of_the_training_windows(data_root):
-    from posefix.errors import PosefixInputError
     from posefix.io.dataset import load_split, windows
     from posefix.train.windows import training_windows
 
@@ -285,3 +285,22 @@ def test_bfloat16_training_computes_the_float32_loss_and_keeps_float32_weights(t
     assert losses[1] == pytest.approx(losses[0], rel=0.02)
     with pytest.raises(ValueError, match="precision"):
         TrainConfig(precision="float16")
+
+
+def test_forecaster_held_out_files_are_left_out_and_choose_the_step(tmp_path, data_root):
+    from posefix.models.forecaster import MLPForecaster
+    from posefix.train.forecaster import TrainForecasterConfig, run
+
+    for name in ("walking/walking_1", "soccer/soccer_1"):
+        link = tmp_path / "data" / "train" / f"{name}.txt"
+        link.parent.mkdir(parents=True, exist_ok=True)
+        link.symlink_to((data_root / "train" / f"{name}.txt").resolve())
+    config = TrainForecasterConfig(data=str(tmp_path / "data"), out=str(tmp_path / "run"), iterations=4, batch_size=8,
+                                   width=16, depth=1, stride=25, phases=[0.0], check_every=2,
+                                   held_out=["soccer/soccer_1"])
+    training = MLPForecaster.from_pretrained(run(config, progress=False)).config.training
+    assert training["held_out"] == ["soccer/soccer_1"]
+    assert "the 1 train-split files held out of training" in training["step_choice"]["how"]
+    assert [c["step"] for c in training["step_choice"]["checks"]] == [2, 4]
+    with pytest.raises(PosefixInputError, match="not in the train split"):
+        run(config.model_copy(update={"held_out": ["walking/walking_99"], "out": str(tmp_path / "other")}), progress=False)
