@@ -291,7 +291,7 @@ def test_forecaster_held_out_files_are_left_out_and_choose_the_step(tmp_path, da
     from posefix.models.forecaster import MLPForecaster
     from posefix.train.forecaster import TrainForecasterConfig, run
 
-    for name in ("walking/walking_1", "soccer/soccer_1"):
+    for name in ("jumping/jumping_1", "soccer/soccer_1"):
         link = tmp_path / "data" / "train" / f"{name}.txt"
         link.parent.mkdir(parents=True, exist_ok=True)
         link.symlink_to((data_root / "train" / f"{name}.txt").resolve())
