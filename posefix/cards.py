@@ -367,8 +367,10 @@ def write_forecast_card(folder: Path, forecast: list[dict], limits: tuple[str, .
         name = needed[0]
         baselines = ", ".join(f"{m} {at_1s[m]:.1f}" for m in ("zero-velocity", "constant-velocity") if m in at_1s)
         headline = f"> MPJPE {at_1s[name]:.1f} mm at 1000 ms on clean input ({baselines}{best})"
+    # A Refiner with a TCD gate is measured against TCD as well: its clean row stands beside the refined ones.
+    beside = {"tcd"} if kind == "refiner" and config.get("tcd_gate") else set()
     clean = [r for r in scored if r["corruption"] == "clean" and (r["kind"].startswith("published") or r["method"] in PREDICTORS
-                                                                 or _own(r["method"], kind))]
+                                                                 or r["method"] in beside or _own(r["method"], kind))]
     deterministic = [r for r in clean if "oracle" not in r["kind"]]
     oracle = [r for r in clean if "oracle" in r["kind"]]
     own = [r for r in scored if r["corruption"] != "clean" and "oracle" not in r["kind"] and _own(r["method"], kind)]

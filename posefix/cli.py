@@ -961,12 +961,16 @@ def train_forecaster_command(
     threads: Optional[int] = typer.Option(None, help="Torch threads."),
     stride: int = typer.Option(2, help="Frames between training windows."),
     phase: list[float] = typer.Option([0.0, 0.2, 0.4, 0.6, 0.8], help="Resampling phase offsets; repeat the option."),
+    hold_out: Optional[list[str]] = typer.Option(None, help="Leave this train-split file out of training (e.g. "
+                                                 "walking/walking_2; repeat the option), for steps fitted after it on "
+                                                 "motion it has not fitted."),
 ):
     """Train the small DCT + MLP forecaster on clean train-split windows (a stand-in frozen model)."""
     from posefix.train.forecaster import TrainForecasterConfig, run
 
     final = run(TrainForecasterConfig(data=str(data) if data else None, out=str(out), iterations=iterations,
-                                      batch_size=batch_size, seed=seed, threads=threads, stride=stride, phases=phase))
+                                      batch_size=batch_size, seed=seed, threads=threads, stride=stride, phases=phase,
+                                      held_out=hold_out or []))
     console.print(f"wrote {final}")
 
 

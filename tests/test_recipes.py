@@ -259,7 +259,8 @@ def test_refiner_card_sets_each_predictor_beside_its_refined_rows(few_h36m, tmp_
     assert card.startswith("# h36m22-refiner\n\n> MPJPE at 1000 ms on clean input, refined: zero-velocity 150.0 -> 120.0, "
                            "mlp 100.0 -> 98.0 mm")
     assert "| mlp + refiner oracle best-of-5 | 80.0 |" in card.split("Oracle best-of-N rows")[1]
-    assert "| repairer + mlp + refiner | 99.0 |" in card and "| refiner | 40.0 |" in card and "| tcd |" not in card
+    assert "| repairer + mlp + refiner | 99.0 |" in card and "| refiner | 40.0 |" in card
+    assert "| tcd | 110.0 |" in card  # the gate's TCD beside the refined rows
     assert "| mlp + refiner without horizon-blend | 97.0 |" in card
     blend = json.loads((final / "config.json").read_text())["horizon_blend"]
     assert len(blend) == 25 and f"| share of the correction kept | {blend[1]:.2f} |" in card  # 80 ms: the 2nd frame
