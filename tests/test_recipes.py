@@ -2,6 +2,7 @@
 records where its weights came from."""
 
 import json
+import shutil
 
 import pytest
 from conftest import unpack_h36m
@@ -63,6 +64,28 @@ def few_h36m(tmp_path_factory):
     return root
 
 
+@pytest.fixture(scope="module")
+def quick_runs(tmp_path_factory, request):
+    """Each recipe's quick run, done once for the tests of this module: name -> its run folder."""
+    runs = {}
+
+    def quick_run(name):
+        if name not in runs:
+            recipe, _ = load_recipe(name)
+            data = request.getfixturevalue("few_h36m" if recipe.skeleton.startswith("h36m") else "few_files")
+            runs[name] = tmp_path_factory.mktemp(name) / "run"
+            run_recipe(name, runs[name], overrides=QUICK[name], data=str(data), threads=1, progress=False,
+                       log=lambda line: None)
+        return runs[name]
+
+    return quick_run
+
+
+def final_copy(quick_runs, name, tmp_path):
+    """A test's own copy of a recipe's final model folder (cards are written into it)."""
+    return shutil.copytree(quick_runs(name) / "final", tmp_path / "final")
+
+
 def test_every_shipped_model_has_a_recipe():
     from posefix.hub import available
 
@@ -71,11 +94,11 @@ def test_every_shipped_model_has_a_recipe():
 
 
 @pytest.mark.parametrize("name", sorted(QUICK))
-def test_recipe_runs_end_to_end_and_records_provenance(name, request, tmp_path):
+def test_recipe_runs_end_to_end_and_records_provenance(name, request, quick_runs):
     recipe, recipe_sha = load_recipe(name)
     data = request.getfixturevalue("few_h36m" if recipe.skeleton.startswith("h36m") else "few_files")
-    final = run_recipe(name, tmp_path / "run", overrides=QUICK[name], data=str(data), threads=1, progress=False,
-                       log=lambda line: None)
+    run = quick_runs(name)
+    final = run / "final"
     model = LOADERS[recipe.kind].from_pretrained(final)
     provenance = json.loads((final / "provenance.json").read_text())
     assert provenance["recipe"] == name and provenance["recipe_sha256"] == recipe_sha
@@ -94,15 +117,13 @@ def test_recipe_runs_end_to_end_and_records_provenance(name, request, tmp_path):
     assert files[first] == sha256_of(data / first)
     assert provenance["parents"] == {p: v.sha256 for p, v in recipe.parents.items()}
     for stage in provenance["stages"]:
-        assert stage["config"]["out"].startswith(str(tmp_path / "run" / stage["name"]))
+        assert stage["config"]["out"].startswith(str(run / stage["name"]))
         assert stage["wall_time_s"] >= 0 and len(stage["weights_sha256"]) == 64
     assert provenance["code"]["posefix"] and provenance["machine"]["torch_threads"] == 1
 
 
-def test_repairer_recipe_chains_its_stages(few_files, tmp_path):
-    final = run_recipe("cmu25-repairer", tmp_path / "run", overrides=QUICK["cmu25-repairer"], data=str(few_files),
-                       threads=1, progress=False, log=lambda line: None)
-    model = Repairer.from_pretrained(final)
+def test_repairer_recipe_chains_its_stages(quick_runs):
+    model = Repairer.from_pretrained(quick_runs("cmu25-repairer") / "final")
     training = model.config.training
     assert training["held_out"] == ["walking/walking_5"]
     assert "held out of training" in training["sampler_choice"]["how"]  # chosen on the held-out file
@@ -169,9 +190,8 @@ def test_cli_lists_recipes():
         assert name in result.output
 
 
-def test_card_is_written_from_provenance_and_records(few_files, tmp_path):
-    final = run_recipe("cmu25-repairer", tmp_path / "run", overrides=QUICK["cmu25-repairer"], data=str(few_files),
-                       threads=1, progress=False, log=lambda line: None)
+def test_card_is_written_from_provenance_and_records(quick_runs, tmp_path):
+    final = final_copy(quick_runs, "cmu25-repairer", tmp_path)
 
     def record(method, metric, value, corruption="random-joints-0.4"):
         return {"method": method, "corruption": corruption, "metric": metric, "value": value, "n_windows": 189,
@@ -213,9 +233,8 @@ def forecast_record(method, value, corruption="clean", kind="deployable", ms=100
             "seconds": 1.0, "task": "forecast", "protocol": "h36m22@25fps", "kind": kind}
 
 
-def test_forecaster_card_is_written_from_provenance_and_forecast_records(few_h36m, tmp_path):
-    final = run_recipe("h36m22-mlp", tmp_path / "run", overrides=QUICK["h36m22-mlp"], data=str(few_h36m), threads=1,
-                       progress=False, log=lambda line: None)
+def test_forecaster_card_is_written_from_provenance_and_forecast_records(quick_runs, tmp_path):
+    final = final_copy(quick_runs, "h36m22-mlp", tmp_path)
 
     r = forecast_record
     records = [r("mlp", 11.0, ms=80), r("zero-velocity", 153.2), r("constant-velocity", 190.0), r("mlp", 112.5),
@@ -241,9 +260,8 @@ def test_forecaster_card_is_written_from_provenance_and_forecast_records(few_h36
     assert "## Data licence" in card and "Human3.6M" in card
 
 
-def test_refiner_card_sets_each_predictor_beside_its_refined_rows(few_h36m, tmp_path):
-    final = run_recipe("h36m22-refiner", tmp_path / "run", overrides=QUICK["h36m22-refiner"], data=str(few_h36m), threads=1,
-                       progress=False, log=lambda line: None)
+def test_refiner_card_sets_each_predictor_beside_its_refined_rows(quick_runs, tmp_path):
+    final = final_copy(quick_runs, "h36m22-refiner", tmp_path)
 
     r = forecast_record
     records = [r("zero-velocity", 150.0), r("zero-velocity + refiner", 120.0), r("mlp", 100.0), r("mlp + refiner", 98.0),
