@@ -263,6 +263,9 @@ def test_the_forecast_benchmark_shows_what_the_blend_buys(tiny_refiner, data_roo
     assert at_1s["zero-velocity + refiner without horizon-blend"] != pytest.approx(at_1s["zero-velocity"], abs=1e-3)
     plain = run_forecast_bench(windows, {"zero-velocity": ZeroVelocity()}, {}, refiner=refiner, patterns=[])
     assert not any("without" in r.method for r in plain)
+    unablated = run_forecast_bench(windows, {"zero-velocity": ZeroVelocity()}, {}, refiner=blended, patterns=[], ablate=False)
+    assert not any("without" in r.method for r in unablated)
+    assert {r.method: r.value for r in unablated if r.metric == "1000 ms"}["zero-velocity + refiner"] == at_1s["zero-velocity + refiner"]
 
 
 def test_the_blend_shares_are_those_whose_worst_predictor_gains_most():

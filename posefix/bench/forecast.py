@@ -66,9 +66,13 @@ def run_forecast_bench(
     tcd=None,
     patterns=PATTERNS,
     seed: int = 0,
+    ablate: bool = True,
     on_progress=None,
 ) -> list[Record]:
-    """MPJPE at the eight horizons for clean input and each corruption (see the module docstring)."""
+    """MPJPE at the eight horizons for clean input and each corruption (see the module docstring).
+
+    With ``ablate`` the clean rows also score the Refiner without each of its fitted steps (``... without tcd-gate``).
+    """
     scorer = _Scorer(windows)
     horizon = windows.future
 
@@ -96,7 +100,7 @@ def run_forecast_bench(
         stages = {"pre": repair_seconds, "predictor": seconds} if repair_seconds else {"predictor": seconds}
         scorer.add(condition, label, out.positions, stages, out.samples)
 
-    predict_all("clean", "", windows.past, 0.0, refine=True, ablate=True)
+    predict_all("clean", "", windows.past, 0.0, refine=True, ablate=ablate)
     if windows.groups is not None:
         for label, kind, values in published_rows(windows.protocol, dict.fromkeys(windows.groups)):
             scorer.records += [Record(label, "clean", f"{ms} ms", value, seconds=0.0, kind=kind, **scorer.common)
