@@ -7,17 +7,19 @@
 >>> out = pipe(seq, horizon=25)                          # out.repaired, out.forecast
 """
 
-from posefix import adapters
-from posefix.baselines import LinearInterpolation, PCACompletion
-from posefix.smoothing import OneEuro, SavitzkyGolay
-from posefix.dropin import dropin
-from posefix.errors import PosefixError, PosefixInputError, PosefixWeightsError
-from posefix.io import load, read_expmap, save
-from posefix.models import TCD, Refiner, Repairer
-from posefix.pipeline import Pipeline, PipelineResult
-from posefix.sequence import Sequence
-from posefix.stages import Predictor, RefineStage, RepairResult, RepairStage
-from posefix.stream import Stream, StreamFrame
+import importlib
+
+# Names are imported on first use, so that `posefix --help` and light modules do not wait for torch.
+_EXPORTS = {
+    "LinearInterpolation": "posefix.baselines", "PCACompletion": "posefix.baselines",
+    "OneEuro": "posefix.smoothing", "SavitzkyGolay": "posefix.smoothing", "dropin": "posefix.dropin",
+    "PosefixError": "posefix.errors", "PosefixInputError": "posefix.errors", "PosefixWeightsError": "posefix.errors",
+    "load": "posefix.io", "read_expmap": "posefix.io", "save": "posefix.io",
+    "TCD": "posefix.models", "Refiner": "posefix.models", "Repairer": "posefix.models",
+    "Pipeline": "posefix.pipeline", "PipelineResult": "posefix.pipeline", "Sequence": "posefix.sequence",
+    "Predictor": "posefix.stages", "RefineStage": "posefix.stages", "RepairResult": "posefix.stages",
+    "RepairStage": "posefix.stages", "Stream": "posefix.stream", "StreamFrame": "posefix.stream",
+}
 
 __version__ = "0.1.0"
 
@@ -27,3 +29,17 @@ __all__ = [
     "StreamFrame", "TCD",
     "adapters", "dropin", "load", "read_expmap", "save",
 ]
+
+
+def __getattr__(name: str):
+    if name == "adapters":
+        return importlib.import_module("posefix.adapters")
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'posefix' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

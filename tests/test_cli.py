@@ -33,6 +33,14 @@ def test_help_reads_like_a_manual():
     assert "--refine" in predict_help and "tcd" in predict_help
 
 
+def test_help_answers_without_loading_torch():
+    # The package imports its models on first use: help, errors and file commands start at once.
+    probe = "import sys, posefix, posefix.cli; assert 'torch' not in sys.modules; print(sorted(posefix.__all__) == sorted(" \
+            "n for n in posefix.__all__ if getattr(posefix, n) is not None))"
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == "True", out.stderr
+
+
 def test_convert_corrupt_repair_predict_plot(tmp_path, data_root, clean_file):
     converted = tmp_path / "conv.npz"
     assert run("convert", data_root / "test/walking/walking_1.txt", "-o", converted).returncode == 0
