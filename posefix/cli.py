@@ -515,7 +515,8 @@ def bench(
                                                 "in the same run, its rows named 'repairer NAME'; repeat the option."),
     ablate: bool = typer.Option(False, "--ablate", help="With --task repair or pipeline: also score the Repairer with each "
                                 "of its inference steps switched off in turn (one row a step: what the step buys; "
-                                "pipeline: the forecast from each such repair)."),
+                                "pipeline: the forecast from each such repair). With forecast or pipeline: also the "
+                                "Refiner without each of its fitted steps (horizon-blend, tcd-gate)."),
     refiner: Optional[str] = typer.Option(None, help="With forecast/pipeline: the Refiner behind each predictor (default: "
                                           "the shipped one for the skeleton, if any; 'none' to skip)."),
     tcd: Optional[str] = typer.Option(None, help="With --task forecast: the TCD forecaster to evaluate (default: the "
@@ -658,7 +659,7 @@ def bench(
                 repairs.update(_ablated(repairer))
             bar = progress.add_task("forecast", total=len(patterns) + 1)
             records = run_forecast_bench(windows, predictors, repairs, refiner=post, tcd=forecaster, patterns=patterns, seed=seed,
-                                         on_progress=lambda: progress.advance(bar))
+                                         ablate=ablate, on_progress=lambda: progress.advance(bar))
             tables = report.forecast_tables(records)
             if task == Task.forecast:
                 from posefix.bench.speed import run_forecast_speed_bench

@@ -118,6 +118,7 @@ def test_bench_quick_repair_and_forecast(tmp_path):
     assert out.returncode == 0, out.stderr
     assert "zero-velocity" in out.stdout and "1000 ms" in out.stdout
     assert "zero-velocity + refiner" in out.stdout and "speed at batch 1" in out.stdout
+    assert "without tcd-gate" not in out.stdout  # the Refiner's ablation rows come with --ablate
 
 
 def test_bench_runs_only_the_chosen_corruptions_and_names_unknown_ones(tmp_path):

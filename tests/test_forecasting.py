@@ -257,13 +257,13 @@ def test_the_forecast_benchmark_shows_what_the_blend_buys(tiny_refiner, data_roo
     windows = replace(full, windows=full.windows[:4])
     refiner = Refiner.from_pretrained(tiny_refiner)
     blended = Refiner(refiner.config.model_copy(update={"horizon_blend": [0.0] * 25}), refiner.network)
-    records = run_forecast_bench(windows, {"zero-velocity": ZeroVelocity()}, {}, refiner=blended, patterns=[])
+    records = run_forecast_bench(windows, {"zero-velocity": ZeroVelocity()}, {}, refiner=blended, patterns=[], ablate=True)
     at_1s = {r.method: r.value for r in records if r.metric == "1000 ms" and r.kind == "deployable"}
     assert at_1s["zero-velocity + refiner"] == pytest.approx(at_1s["zero-velocity"], abs=1e-3)  # share 0 everywhere
     assert at_1s["zero-velocity + refiner without horizon-blend"] != pytest.approx(at_1s["zero-velocity"], abs=1e-3)
-    plain = run_forecast_bench(windows, {"zero-velocity": ZeroVelocity()}, {}, refiner=refiner, patterns=[])
+    plain = run_forecast_bench(windows, {"zero-velocity": ZeroVelocity()}, {}, refiner=refiner, patterns=[], ablate=True)
     assert not any("without" in r.method for r in plain)
-    unablated = run_forecast_bench(windows, {"zero-velocity": ZeroVelocity()}, {}, refiner=blended, patterns=[], ablate=False)
+    unablated = run_forecast_bench(windows, {"zero-velocity": ZeroVelocity()}, {}, refiner=blended, patterns=[])
     assert not any("without" in r.method for r in unablated)
     assert {r.method: r.value for r in unablated if r.metric == "1000 ms"}["zero-velocity + refiner"] == at_1s["zero-velocity + refiner"]
 

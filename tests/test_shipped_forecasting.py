@@ -18,7 +18,7 @@ def records(data_root):
     windows = p1_windows(data_root, task="forecast", quick=True)
     return run_forecast_bench(windows, {"zero-velocity": ZeroVelocity(), "constant-velocity": ConstantVelocity()},
                               {"repairer": Repairer.from_pretrained("cmu25")}, refiner=Refiner.from_pretrained("cmu25"),
-                              tcd=TCD.from_pretrained("cmu25"), patterns=["leg-arm"], ablate=False)
+                              tcd=TCD.from_pretrained("cmu25"), patterns=["leg-arm"])
 
 
 def value(records, method, condition, ms):

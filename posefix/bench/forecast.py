@@ -66,7 +66,7 @@ def run_forecast_bench(
     tcd=None,
     patterns=PATTERNS,
     seed: int = 0,
-    ablate: bool = True,
+    ablate: bool = False,
     on_progress=None,
 ) -> list[Record]:
     """MPJPE at the eight horizons for clean input and each corruption (see the module docstring).
