@@ -34,9 +34,9 @@ def test_help_reads_like_a_manual():
 
 
 def test_help_answers_without_loading_torch():
-    # The package imports its models on first use: help, errors and file commands start at once.
-    probe = "import sys, posefix, posefix.cli; assert 'torch' not in sys.modules; print(sorted(posefix.__all__) == sorted(" \
-            "n for n in posefix.__all__ if getattr(posefix, n) is not None))"
+    # The package imports its models on first use, so help and argument errors answer at once; every name still resolves.
+    probe = "import sys, posefix, posefix.cli; assert 'torch' not in sys.modules; " \
+            "print(all(getattr(posefix, name) is not None for name in posefix.__all__))"
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
     assert out.returncode == 0 and out.stdout.strip() == "True", out.stderr
 
