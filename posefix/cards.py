@@ -231,10 +231,16 @@ The forecast that reads each repair (`posefix bench --task pipeline --ablate --p
         rows += [{"method": "test windows: rank correlation", "corruption": r["corruption"], "value": r["value"]}
                  for r in repair if r["metric"] == "uncertainty rank correlation" and r["method"] == "repairer"]
         base = "the samples' spread (+ 1 mm)"
-        if calibration and (calibration.get("speed_exponent") or calibration.get("joint_scales")):
-            scales = calibration.get("joint_scales") or [1.0]
-            base = (f"(the samples' spread + 1 mm)^{calibration['spread_exponent']:.2f} x (1 + joint speed / 100 mm/s)^"
-                    f"{calibration.get('speed_exponent', 0.0):.2f} x a scale per joint ({min(scales):.2f}-{max(scales):.2f})")
+        if calibration and any(calibration.get(k) for k in ("speed_exponent", "span_exponent", "noise_exponent",
+                                                             "joint_scales")):
+            terms = [f"(the samples' spread + 1 mm)^{calibration.get('spread_exponent', 1.0):.2f}"]
+            terms += [f"({quantity})^{calibration[key]:.2f}" for key, quantity in (
+                ("speed_exponent", "1 + joint speed / 100 mm/s"), ("span_exponent", "1 + gap span in frames"),
+                ("noise_exponent", "1 + noise level in mm")) if calibration.get(key)]
+            if calibration.get("joint_scales"):
+                scales = calibration["joint_scales"]
+                terms.append(f"a scale per joint ({min(scales):.2f}-{max(scales):.2f})")
+            base = " x ".join(terms)
         how = (f"the radius within which a repaired joint's true position lies with probability {calibration['coverage']:g}: "
                f"{base} times a factor by gap span and noise level, fitted on "
                f"{calibration['fitted_on']} (rank correlation with the error there {calibration['rank_correlation']})"

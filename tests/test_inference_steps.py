@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 from pydantic import ValidationError
+from scipy.stats import spearmanr
 from typer.testing import CliRunner
 
 from posefix import Repairer
@@ -126,6 +127,29 @@ def test_the_fitted_base_finds_how_speed_and_joint_widen_errors_and_keeps_covera
     assert fit_base(error, spread, span, level, speed, joint, np.ones(n), joints, with_speed=False, per_joint=False) == {}
     np.testing.assert_allclose(UncertaintyCalibration(span_edges=[1], noise_edges=[0.0], factors=[[2.0]]).radius(
         spread, span, level, speed, joint), 2.0 * (spread + 1.0), rtol=1e-5)
+
+
+def test_span_and_noise_in_the_base_rank_the_errors_within_a_bin():
+    rng = np.random.default_rng(2)
+    n, joints = 30000, 3
+    span, level = rng.integers(1, 40, n).astype(float), rng.uniform(0.0, 8.0, n)
+    spread, speed, joint = rng.uniform(0.5, 3.0, n), rng.uniform(0.0, 500.0, n), rng.integers(0, joints, n)
+    error = np.abs(rng.normal(0, 1, n)) * (1 + span) ** 0.6 * (1 + level) ** 0.3
+    args = (error, spread, span, level, speed, joint, np.ones(n), joints)
+    fitted = fit_base(*args, with_speed=True, per_joint=True, span_and_noise=True)
+    assert fitted["span_exponent"] == pytest.approx(0.6, abs=0.05)
+    assert fitted["noise_exponent"] == pytest.approx(0.3, abs=0.05)
+    assert "span_exponent" not in fit_base(*args, with_speed=True, per_joint=True)  # the bins take span over
+
+    def calibrated(terms):
+        base = UncertaintyCalibration(span_edges=[1], noise_edges=[0.0], factors=[[1.0]], **terms)
+        factors = fit_factors(error / base.base(spread, speed, joint, span, level), span, level, np.ones(n), [1, 20],
+                              [0.0], 0.9, 30)
+        return base.model_copy(update={"span_edges": [1, 20], "factors": factors}).radius(spread, span, level, speed, joint)
+
+    with_terms, without = calibrated(fitted), calibrated(fit_base(*args, with_speed=True, per_joint=True))
+    assert (error <= with_terms).mean() == pytest.approx(0.9, abs=0.01)
+    assert spearmanr(with_terms, error)[0] > spearmanr(without, error)[0] + 0.05
 
 
 def test_a_calibrated_repairer_reports_the_radius(shipped, occluded):

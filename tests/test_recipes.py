@@ -133,6 +133,7 @@ def test_repairer_recipe_chains_its_stages(quick_runs):
     calibration = model.config.uncertainty
     assert set(calibration.held_out_coverage) == {"random-joints-0.4", "gauss-25"}
     assert "held out of training" in calibration.fitted_on
+    assert calibration.span_exponent > 0  # longer gaps are repaired worse, within a span bin too
     # Both sides' limbs are hidden in training, so no window is repaired as its mirror image.
     assert set(model.config.occluded_limbs) == {"left_arm", "right_leg", "right_arm", "left_leg"}
 
@@ -216,7 +217,7 @@ def test_card_is_written_from_provenance_and_records(quick_runs, tmp_path):
     assert "posefix train --recipe cmu25-repairer" in card and "*.iterations=3" in card  # the overrides are named
     assert "| repairer without rigid-projection | 4.9 |" in card
     assert "| test windows: fraction within | 0.91 |" in card and "held-out train files (fitted there)" in card
-    assert "(1 + joint speed / 100 mm/s)^" in card  # the recipe calibrates by speed and joint
+    assert "(1 + joint speed / 100 mm/s)^" in card and "(1 + gap span in frames)^" in card  # the recipe's terms
     assert "| savitzky-golay (7, 2) (denoise) | 45.0 |" in card and "| repairer (denoise) | 3.2 |" in card
     assert "`posefix bench --protocol cmu25@25fps --task repair`, P1 test windows" in card
     assert "## Data licence" in card and "CMU Graphics Lab" in card

@@ -6,7 +6,8 @@ noisy the sequence's observations are (``noise_level``). So the radius is a base
 up by those two, each factor the ``coverage`` quantile of error / base over the repaired joints of that bin,
 fitted on motion the model never trained on (posefix.train.calibration). The base is the spread plus 1 mm,
 or, fitted with it, a power of that times a power of how fast the repaired joint moves (fast joints are
-repaired worse) times a scale per joint (hands and feet worse than hips).
+repaired worse) times a scale per joint (hands and feet worse than hips), and optionally powers of the span
+and noise level themselves: the bins are coarse, and within one the error still grows with both.
 """
 
 from __future__ import annotations
@@ -53,6 +54,8 @@ class UncertaintyCalibration(BaseModel):
     rank_correlation: float | None = Field(None, description="Spearman correlation of radius and error there")
     spread_exponent: float = Field(1.0, description="the base is (spread + 1 mm) to this power ...")
     speed_exponent: float = Field(0.0, description="... times (1 + speed / 100 mm/s) to this power ...")
+    span_exponent: float = Field(0.0, description="... times (1 + gap span in frames) to this power ...")
+    noise_exponent: float = Field(0.0, description="... times (1 + noise level in mm) to this power ...")
     joint_scales: list[float] | None = Field(None, description="... times this scale per joint (None: 1)")
 
     @model_validator(mode="after")
@@ -61,11 +64,17 @@ class UncertaintyCalibration(BaseModel):
             raise ValueError("factors must have one row per noise bin and one column per span bin")
         return self
 
-    def base(self, spread: np.ndarray, speed: np.ndarray | None = None, joint: np.ndarray | None = None) -> np.ndarray:
-        """The size the factors multiply: from the samples' spread (mm), the joint's speed (mm/s) and its index."""
+    def base(self, spread: np.ndarray, speed: np.ndarray | None = None, joint: np.ndarray | None = None,
+             span: np.ndarray | None = None, level: np.ndarray | None = None) -> np.ndarray:
+        """The size the factors multiply: from the samples' spread (mm), the joint's speed (mm/s), its index, and
+        where the calibration has those terms, the gap span (frames) and noise level (mm)."""
         size = (np.asarray(spread, np.float64) + SPREAD_FLOOR_MM) ** self.spread_exponent
         if self.speed_exponent and speed is not None:
             size = size * (1.0 + np.asarray(speed, np.float64) / SPEED_UNIT_MM_S) ** self.speed_exponent
+        if self.span_exponent and span is not None:
+            size = size * (1.0 + np.asarray(span, np.float64)) ** self.span_exponent
+        if self.noise_exponent and level is not None:
+            size = size * (1.0 + np.asarray(level, np.float64)) ** self.noise_exponent
         if self.joint_scales is not None and joint is not None:
             size = size * np.asarray(self.joint_scales, np.float64)[joint]
         return size
@@ -77,4 +86,4 @@ class UncertaintyCalibration(BaseModel):
         the joints' indices alone, broadcast along the last axis)."""
         column = np.clip(np.searchsorted(self.span_edges, span, side="right") - 1, 0, len(self.span_edges) - 1)
         row = np.clip(np.searchsorted(self.noise_edges, level, side="right") - 1, 0, len(self.noise_edges) - 1)
-        return (np.asarray(self.factors, np.float64)[row, column] * self.base(spread, speed, joint)).astype(np.float32)
+        return (np.asarray(self.factors, np.float64)[row, column] * self.base(spread, speed, joint, span, level)).astype(np.float32)

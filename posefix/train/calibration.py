@@ -5,7 +5,8 @@ Every benchmark pattern corrupts windows of those files; the Repairer repairs th
 sampler, and each factor of the radius (posefix.models.calibration) is the ``coverage`` quantile of the
 repaired joints' error / base in its bin, each pattern weighed alike. With ``speed`` and ``per_joint``, the
 base's exponents and joint scales come first, from a least-squares fit of the log error on the log spread,
-log speed and joint (with log span and log noise level beside them, which the bins then take over).
+log speed and joint, with log span and log noise level beside them: the bins take those over, or, with
+``span_and_noise``, the base keeps their fitted powers too and the bins correct what is left.
 """
 
 from __future__ import annotations
@@ -43,6 +44,8 @@ class CalibrateUncertaintyConfig(BaseModel):
     min_count: PositiveInt = Field(30, description="fewest repaired joints a bin is fitted on (else its row's factor)")
     speed: bool = Field(False, description="widen the radius of fast-moving joints (an exponent fitted on the speed)")
     per_joint: bool = Field(False, description="a scale per joint (hands and feet are repaired worse than hips)")
+    span_and_noise: bool = Field(False, description="the base also grows with the gap span and the noise level (powers "
+                                 "fitted with the other terms), so that the error is ranked within a bin too")
     seed: int = 0
     threads: PositiveInt | None = None
 
@@ -84,12 +87,12 @@ def fit_factors(ratio, span, level, weight, span_edges, noise_edges, q: float, m
 
 
 def fit_base(error, spread, span, level, speed, joint, weight, joints: int, *, with_speed: bool,
-             per_joint: bool) -> dict:
+             per_joint: bool, span_and_noise: bool = False) -> dict:
     """The base's spread and speed exponents and joint scales (UncertaintyCalibration fields): weighted least squares
     of log(error + 0.1 mm) on log(spread + 1 mm), log(1 + speed / 100 mm/s) and the joint, with log(span + 1) and
-    log(noise level + 1) beside them so that those do not lend their effect to the others. Neither asked for: the
-    base stays the spread + 1 mm."""
-    if not (with_speed or per_joint):
+    log(noise level + 1) beside them so that those do not lend their effect to the others (``span_and_noise``: their
+    powers are kept as well). None asked for: the base stays the spread + 1 mm."""
+    if not (with_speed or per_joint or span_and_noise):
         return {}
     columns = [np.ones_like(error), np.log(span + 1.0), np.log(level + 1.0), np.log(spread + SPREAD_FLOOR_MM)]
     if with_speed:
@@ -99,6 +102,8 @@ def fit_base(error, spread, span, level, speed, joint, weight, joints: int, *, w
     design = np.stack(columns, axis=1) * np.sqrt(weight)[:, None]
     beta = np.linalg.lstsq(design, np.log(error + 0.1) * np.sqrt(weight), rcond=None)[0]
     fitted = {"spread_exponent": round(float(beta[3]), 4)}
+    if span_and_noise:
+        fitted["span_exponent"], fitted["noise_exponent"] = round(float(beta[1]), 4), round(float(beta[2]), 4)
     if with_speed:
         fitted["speed_exponent"] = round(float(beta[4]), 4)
     if per_joint:
@@ -133,8 +138,9 @@ def calibrate_uncertainty(config: CalibrateUncertaintyConfig, *, progress: bool 
     joint = joint.astype(int)
     weight = np.concatenate([np.full(len(p[0]), 1.0 / len(p[0])) for p in parts])  # every pattern counts alike
     fitted = fit_base(error, spread, span, level, speed, joint, weight, mask.shape[-1], with_speed=config.speed,
-                      per_joint=config.per_joint)
-    base = UncertaintyCalibration(span_edges=[1], noise_edges=[0.0], factors=[[1.0]], **fitted).base(spread, speed, joint)
+                      per_joint=config.per_joint, span_and_noise=config.span_and_noise)
+    base = UncertaintyCalibration(span_edges=[1], noise_edges=[0.0], factors=[[1.0]], **fitted).base(spread, speed, joint,
+                                                                                                      span, level)
     factors = fit_factors(error / base, span, level, weight, config.span_edges, config.noise_edges, config.coverage,
                           config.min_count)
     calibration = UncertaintyCalibration(coverage=config.coverage, span_edges=config.span_edges,
