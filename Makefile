@@ -18,8 +18,9 @@ install: $(BIN)/.installed
 demo: install
 	$(BIN)/posefix demo
 
+# One test process a core; a file's tests share a process, so its module fixtures are built once.
 test: install
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist loadfile
 
 bench: install
 	$(BIN)/posefix bench --task repair

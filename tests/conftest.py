@@ -4,6 +4,10 @@ import sys
 from pathlib import Path
 from unittest import mock
 
+if "PYTEST_XDIST_WORKER" in os.environ:
+    # Two test processes share two cores: one torch thread each, not two each fighting.
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
 import numpy as np
 import pytest
 

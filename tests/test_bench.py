@@ -63,7 +63,8 @@ def test_speed_bench_sets_each_setting_beside_the_paper_network_with_as_many_sam
     from posefix.models import Repairer
 
     clean = p1_windows(data_root, task="repair", quick=True).windows[:4]
-    records = run_speed_bench(Repairer.from_pretrained("cmu25"), clean, settings=((1, 1),), repeats=1)
+    records = run_speed_bench(Repairer.from_pretrained("cmu25"), clean, settings=((1, 1),), repeats=1,
+                              threads=1)
     timed = {(r.method, r.metric): r for r in records}
     ours = timed[("ddim 1 steps x 1 samples", "ms/window @ batch 1")]
     reference = timed[("reference (paper network, ddpm 50 x 1)", "ms/window @ batch 1")]
