@@ -5,7 +5,7 @@ from pathlib import Path
 from unittest import mock
 
 if "PYTEST_XDIST_WORKER" in os.environ:
-    # Two test processes share two cores: one torch thread each, not two each fighting.
+    # One test process a core: one torch thread each, so processes do not fight over the cores.
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
