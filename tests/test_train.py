@@ -266,6 +266,20 @@ def test_forecaster_training_keeps_the_weights_that_score_best_on_validation():
     assert min(error for _, error in checks) < 0.5 * untrained
 
 
+def test_a_forecaster_of_fewer_future_frames_is_scored_on_the_whole_validation_horizon():
+    from posefix.models.forecaster import ForecasterConfig, train_forecaster, validation_error
+
+    rng = np.random.default_rng(0)
+    windows, held = _constant_velocity_windows(rng, 256, 60), _constant_velocity_windows(rng, 64, 75)
+    model = train_forecaster(windows, ForecasterConfig(width=64, depth=1, future=10), iterations=250, lr=3e-3)
+    observed, future = torch.from_numpy(held[:, :50]), torch.from_numpy(held[:, 50:])
+    forecast = model.predict(observed, 25)  # 10 + 10 + 5 frames, fed back
+    assert forecast.shape == future.shape
+    per_joint = torch.linalg.norm(forecast - future, dim=-1).mean(dim=(1, 2)).mean()
+    assert validation_error(model, held) == pytest.approx(float(per_joint), rel=1e-5)
+    assert validation_error(model, held) < 0.5 * validation_error(model.__class__(model.config), held)
+
+
 def test_bfloat16_training_computes_the_float32_loss_and_keeps_float32_weights(tmp_path, data_root):
     from posefix.diffusion import CosineSchedule
     from posefix.train.repairer import loss_on_batch

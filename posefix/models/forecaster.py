@@ -196,11 +196,13 @@ def train_forecaster(windows: np.ndarray, config: ForecasterConfig, *, iteration
 
 
 def validation_error(model: MLPForecaster, windows: np.ndarray, batch: int = 512) -> float:
-    """Mean per-joint error (mm) over the future frames of clean (N, observed + future, J, 3) windows."""
+    """Mean per-joint error (mm) over the future frames of clean (N, observed + horizon, J, 3) windows (a horizon
+    longer than the network's ``future`` is forecast by feeding the forecast back, as at run time)."""
     o = model.config.observed
+    horizon = windows.shape[1] - o
     errors = []
     for start in range(0, len(windows), batch):
         chunk = torch.from_numpy(np.ascontiguousarray(windows[start:start + batch], dtype=np.float32))
-        forecast = model.predict(chunk[:, :o], model.config.future)
-        errors.append(torch.linalg.norm(forecast - chunk[:, o:o + model.config.future], dim=-1).mean(dim=(1, 2)))
+        forecast = model.predict(chunk[:, :o], horizon)
+        errors.append(torch.linalg.norm(forecast - chunk[:, o:], dim=-1).mean(dim=(1, 2)))
     return float(torch.cat(errors).mean())

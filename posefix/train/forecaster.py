@@ -1,4 +1,4 @@
-"""Train the small DCT + MLP forecaster on clean P1 windows of the train split (50 observed + 25 future)."""
+"""Train the small DCT + MLP forecaster on clean windows of the train split (50 observed frames)."""
 
 from __future__ import annotations
 
@@ -17,6 +17,8 @@ from posefix.models.forecaster import ForecasterConfig, train_forecaster
 from posefix.train.progress import TrainingProgress
 from posefix.train.windows import training_windows, validation_sequences
 
+VALIDATION_HORIZON = 25  # the protocols' future frames: the step count is chosen on what the benchmark scores
+
 
 class TrainForecasterConfig(BaseModel):
     data: str | None = Field(None, description="the data set's folder (posefix.io.dataset.find_root)")
@@ -27,6 +29,8 @@ class TrainForecasterConfig(BaseModel):
     lr: PositiveFloat = 1e-3
     width: int = 256
     depth: int = 4
+    future: PositiveInt = Field(25, description="frames the network forecasts at once; longer horizons feed the "
+                                "forecast back (the step count is still chosen on 25 future frames)")
     stride: PositiveInt = Field(2, description="frames between training windows")
     all_starts: bool = Field(False, description="read each window at every start up to the next window's (stride of them)")
     phases: list[float] = [0.0, 0.2, 0.4, 0.6, 0.8]
@@ -49,10 +53,10 @@ def run(config: TrainForecasterConfig, progress: bool = True) -> Path:
     started = time.time()
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
-    windows = training_windows(find_root(config.data, config.skeleton, "train"), length=75 + (config.stride - 1 if config.all_starts else 0),
+    windows = training_windows(find_root(config.data, config.skeleton, "train"), length=50 + config.future + (config.stride - 1 if config.all_starts else 0),
                                stride=config.stride,
                                phases=config.phases, skeleton=config.skeleton, held_out=config.held_out)
-    model_config = ForecasterConfig(skeleton=config.skeleton, width=config.width, depth=config.depth)
+    model_config = ForecasterConfig(skeleton=config.skeleton, width=config.width, depth=config.depth, future=config.future)
     validation, described, checks = None, None, []
     if config.check_every:
         found = validation_sequences(config.data, config.skeleton, model_config.fps, config.held_out)
@@ -60,7 +64,7 @@ def run(config: TrainForecasterConfig, progress: bool = True) -> Path:
             raise PosefixInputError(f"{config.skeleton} has no validation split to choose the step count on; "
                                     "hold train files out (held_out) or set check_every to 0")
         sequences, described = found
-        validation = cut_windows(sequences, model_config.observed + model_config.future, config.validation_stride)
+        validation = cut_windows(sequences, model_config.observed + VALIDATION_HORIZON, config.validation_stride)
     log = open(out / "train.log", "a")
     bar = TrainingProgress(config.iterations, enabled=progress, unit=" mm")
 
@@ -83,13 +87,13 @@ def run(config: TrainForecasterConfig, progress: bool = True) -> Path:
     bar.close()
     log.close()
     model.config = model.config.model_copy(update={"training": {
-        "data": f"{dataset_of(config.skeleton).title} train split, clean windows (50 + 25 frames, 25 fps, {config.skeleton}), stride "
+        "data": f"{dataset_of(config.skeleton).title} train split, clean windows ({model_config.observed} + {config.future} frames, 25 fps, {config.skeleton}), stride "
                 f"{config.stride}{' (each read at every start within it)' if config.all_starts else ''}, phases {config.phases}, mirrored",
         "iterations": config.iterations, "batch_size": config.batch_size, "seed": config.seed,
         "velocity_weight": config.velocity_weight, "horizon_power": config.horizon_power, "ema": config.ema,
         **({"time_reversed": True} if config.time_reversed else {}),
         **({"held_out": list(config.held_out)} if config.held_out else {}),
-        **({"step_choice": {"how": f"mean per-joint error over the 25 future frames of {len(validation)} windows of "
+        **({"step_choice": {"how": f"mean per-joint error over the {VALIDATION_HORIZON} future frames of {len(validation)} windows of "
                                   f"{described} (stride {config.validation_stride}); the lowest kept",
                            "checks": checks, "chosen_step": min(checks, key=lambda c: c["error_mm"])["step"]}}
            if checks else {}),
