@@ -301,6 +301,21 @@ def test_bfloat16_training_computes_the_float32_loss_and_keeps_float32_weights(t
         TrainConfig(precision="float16")
 
 
+def test_forecaster_speeds_add_the_motion_played_at_other_paces(tmp_path, data_root, monkeypatch):
+    import posefix.train.forecaster as trainer
+    from posefix.models.forecaster import MLPForecaster
+
+    sizes = []
+    original = trainer.train_forecaster
+    monkeypatch.setattr(trainer, "train_forecaster", lambda windows, *a, **k: sizes.append(len(windows)) or original(windows, *a, **k))
+    base = dict(data=str(data_root), iterations=2, batch_size=4, width=8, depth=1, stride=50, phases=[0.0])
+    plain = trainer.run(trainer.TrainForecasterConfig(out=str(tmp_path / "a"), **base), progress=False)
+    faster = trainer.run(trainer.TrainForecasterConfig(out=str(tmp_path / "b"), speeds=[1.0, 2.0], **base), progress=False)
+    assert "speeds" not in MLPForecaster.from_pretrained(plain).config.training
+    assert MLPForecaster.from_pretrained(faster).config.training["speeds"] == [1.0, 2.0]
+    assert sizes[0] < sizes[1] < 1.6 * sizes[0]  # twice as fast: about half as many windows again
+
+
 def test_forecaster_held_out_files_are_left_out_and_choose_the_step(tmp_path, data_root):
     from posefix.models.forecaster import MLPForecaster
     from posefix.train.forecaster import TrainForecasterConfig, run

@@ -34,6 +34,8 @@ class TrainForecasterConfig(BaseModel):
     stride: PositiveInt = Field(2, description="frames between training windows")
     all_starts: bool = Field(False, description="read each window at every start up to the next window's (stride of them)")
     phases: list[float] = [0.0, 0.2, 0.4, 0.6, 0.8]
+    speeds: list[PositiveFloat] = Field([1.0], min_length=1, description="playback speeds of the training motion "
+                                        "(augmentation: the same movements at other paces)")
     velocity_weight: float = Field(0.0, ge=0, description="weight of the frame-to-frame motion error in the loss")
     horizon_power: float = Field(0.0, ge=0, description="future frame h weighs h ** -horizon_power in the loss")
     ema: float = Field(0.0, ge=0, lt=1, description="decay of the weights' moving average the model keeps (0: none)")
@@ -55,7 +57,7 @@ def run(config: TrainForecasterConfig, progress: bool = True) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     windows = training_windows(find_root(config.data, config.skeleton, "train"), length=50 + config.future + (config.stride - 1 if config.all_starts else 0),
                                stride=config.stride,
-                               phases=config.phases, skeleton=config.skeleton, held_out=config.held_out)
+                               phases=config.phases, speeds=config.speeds, skeleton=config.skeleton, held_out=config.held_out)
     model_config = ForecasterConfig(skeleton=config.skeleton, width=config.width, depth=config.depth, future=config.future)
     validation, described, checks = None, None, []
     if config.check_every:
@@ -92,6 +94,7 @@ def run(config: TrainForecasterConfig, progress: bool = True) -> Path:
         "iterations": config.iterations, "batch_size": config.batch_size, "seed": config.seed,
         "velocity_weight": config.velocity_weight, "horizon_power": config.horizon_power, "ema": config.ema,
         **({"time_reversed": True} if config.time_reversed else {}),
+        **({"speeds": list(config.speeds)} if config.speeds != [1.0] else {}),
         **({"held_out": list(config.held_out)} if config.held_out else {}),
         **({"step_choice": {"how": f"mean per-joint error over the {VALIDATION_HORIZON} future frames of {len(validation)} windows of "
                                   f"{described} (stride {config.validation_stride}); the lowest kept",
