@@ -317,8 +317,10 @@ def _describe(config: dict) -> str:
         return (f"A small forecaster for {where}: the last {config['observed']} frames, relative to the last one, go to "
                 f"the DCT domain; {config['depth']} residual blocks mix along coefficients and joint features (width "
                 f"{config['width']}); a linear head gives {config['future']} future frames as offsets from the last pose "
-                "(longer horizons are autoregressive). It was trained on clean windows only, so it stands in for a "
-                "typical frozen forecaster.")
+                "(longer horizons are autoregressive)"
+                + ("; the forecast is the mean of the observation's and its mirror image's (left and right swapped, "
+                   "mirrored back)" if config.get("mirror_average") else "")
+                + ". It was trained on clean windows only, so it stands in for a typical frozen forecaster.")
     if config["kind"] == "tcd":
         return (f"Temporal cascaded diffusion for {where}: {config['observed']} observed frames in, {config['future']} "
                 f"future frames out (longer horizons autoregressively). The short-term block (a Repairer over "

@@ -516,7 +516,8 @@ def bench(
     ablate: bool = typer.Option(False, "--ablate", help="With --task repair or pipeline: also score the Repairer with each "
                                 "of its inference steps switched off in turn (one row a step: what the step buys; "
                                 "pipeline: the forecast from each such repair). With forecast or pipeline: also the "
-                                "Refiner without each of its fitted steps (horizon-blend, tcd-gate)."),
+                                "Refiner without each of its fitted steps (horizon-blend, tcd-gate), and a predictor without its own "
+                                "(the MLP's mirror-average, where its config turns it on)."),
     refiner: Optional[str] = typer.Option(None, help="With forecast/pipeline: the Refiner behind each predictor (default: "
                                           "the shipped one for the skeleton, if any; 'none' to skip)."),
     tcd: Optional[str] = typer.Option(None, help="With --task forecast: the TCD forecaster to evaluate (default: the "

@@ -280,6 +280,44 @@ def test_a_forecaster_of_fewer_future_frames_is_scored_on_the_whole_validation_h
     assert validation_error(model, held) < 0.5 * validation_error(model.__class__(model.config), held)
 
 
+def test_a_mirror_averaged_forecaster_forecasts_the_mirror_image_of_a_mirrored_observation(data_root):
+    from dataclasses import replace
+
+    from posefix import skeletons
+    from posefix.bench.forecast import run_forecast_bench
+    from posefix.bench.protocols import p1_windows
+    from posefix.models.forecaster import ForecasterConfig, MLPForecaster, train_forecaster
+
+    rng = np.random.default_rng(0)
+    plain = train_forecaster(_constant_velocity_windows(rng, 64, 75), ForecasterConfig(width=16, depth=1), iterations=20, lr=3e-3)
+    averaged = MLPForecaster(plain.config.model_copy(update={"mirror_average": True}), plain.network)
+    assert averaged.active_steps() == ["mirror-average"] and plain.active_steps() == []
+    perm = skeletons.get("cmu25").mirror_permutation()
+
+    def mirrored(x):
+        x = x[:, :, perm].clone()
+        x[..., 0] = -x[..., 0]
+        return x
+
+    observed = torch.from_numpy(_constant_velocity_windows(rng, 4, 50)) + torch.randn(4, 50, 25, 3) * 20
+    both = 0.5 * (plain.predict(observed, 25) + mirrored(plain.predict(mirrored(observed), 25)))
+    assert torch.allclose(averaged.predict(observed, 25), both, atol=1e-3)
+    assert torch.allclose(averaged.predict(mirrored(observed), 25), mirrored(averaged.predict(observed, 25)), atol=1e-3)
+    assert not torch.allclose(plain.predict(mirrored(observed), 25), mirrored(plain.predict(observed, 25)), atol=1e-1)
+    assert torch.equal(averaged.without("mirror-average").predict(observed, 40), plain.predict(observed, 40))
+    with pytest.raises(PosefixInputError, match="mirror-average"):
+        averaged.without("rigid-projection")
+
+    # The benchmark's ablation shows what the step buys: the row without it is the plain network's.
+    full = p1_windows(data_root, task="forecast", quick=True)
+    windows = replace(full, windows=full.windows[:4])
+    rows = {r.method: r.value for r in run_forecast_bench(windows, {"mlp": averaged}, {}, patterns=[], ablate=True)
+            if r.metric == "1000 ms"}
+    alone = {r.method: r.value for r in run_forecast_bench(windows, {"mlp": plain}, {}, patterns=[]) if r.metric == "1000 ms"}
+    assert rows["mlp without mirror-average"] == pytest.approx(alone["mlp"], rel=1e-6)
+    assert rows["mlp"] != pytest.approx(alone["mlp"], rel=1e-6)
+
+
 def test_bfloat16_training_computes_the_float32_loss_and_keeps_float32_weights(tmp_path, data_root):
     from posefix.diffusion import CosineSchedule
     from posefix.train.repairer import loss_on_batch
@@ -301,7 +339,7 @@ def test_bfloat16_training_computes_the_float32_loss_and_keeps_float32_weights(t
         TrainConfig(precision="float16")
 
 
-def test_forecaster_speeds_add_the_motion_played_at_other_paces(tmp_path, data_root, monkeypatch):
+def test_forecaster_speeds_add_the_motion_played_at_other_paces_and_the_mirror_average_is_kept(tmp_path, data_root, monkeypatch):
     import posefix.train.forecaster as trainer
     from posefix.models.forecaster import MLPForecaster
 
@@ -310,9 +348,12 @@ def test_forecaster_speeds_add_the_motion_played_at_other_paces(tmp_path, data_r
     monkeypatch.setattr(trainer, "train_forecaster", lambda windows, *a, **k: sizes.append(len(windows)) or original(windows, *a, **k))
     base = dict(data=str(data_root), iterations=2, batch_size=4, width=8, depth=1, stride=50, phases=[0.0])
     plain = trainer.run(trainer.TrainForecasterConfig(out=str(tmp_path / "a"), **base), progress=False)
-    faster = trainer.run(trainer.TrainForecasterConfig(out=str(tmp_path / "b"), speeds=[1.0, 2.0], **base), progress=False)
+    faster = trainer.run(trainer.TrainForecasterConfig(out=str(tmp_path / "b"), speeds=[1.0, 2.0], mirror_average=True, **base),
+                         progress=False)
     assert "speeds" not in MLPForecaster.from_pretrained(plain).config.training
+    assert not MLPForecaster.from_pretrained(plain).config.mirror_average
     assert MLPForecaster.from_pretrained(faster).config.training["speeds"] == [1.0, 2.0]
+    assert MLPForecaster.from_pretrained(faster).config.mirror_average  # an inference setting the model keeps
     assert sizes[0] < sizes[1] < 1.6 * sizes[0]  # twice as fast: about half as many windows again
 
 

@@ -71,7 +71,8 @@ def run_forecast_bench(
 ) -> list[Record]:
     """MPJPE at the eight horizons for clean input and each corruption (see the module docstring).
 
-    With ``ablate`` the clean rows also score the Refiner without each of its fitted steps (``... without tcd-gate``).
+    With ``ablate`` the clean rows also score the Refiner without each of its fitted steps (``... without tcd-gate``)
+    and each predictor without each of its own (``mlp without mirror-average``).
     """
     scorer = _Scorer(windows)
     horizon = windows.future
@@ -84,6 +85,10 @@ def run_forecast_bench(
             out = Pipeline(predictor=predictor, post=post)(observed, horizon=horizon, fps=windows.fps, seed=seed)
             stages = {"pre": repair_seconds, "predictor": out.timings["predictor"]} if prefix else {"predictor": out.timings["predictor"]}
             scorer.add(condition, f"{prefix}{name}", out.forecast, stages)
+            # What a predictor's own steps around its network buy (the MLP's mirror average).
+            for step in predictor.active_steps() if ablate and hasattr(predictor, "active_steps") else []:
+                plain = Pipeline(predictor=predictor.without(step))(observed, horizon=horizon, fps=windows.fps, seed=seed)
+                scorer.add(condition, f"{prefix}{name} without {step}", plain.forecast, stages)
             if post is not None:
                 scorer.add(condition, f"{prefix}{name} + refiner", out.refined, {**stages, "post": out.timings["post"]},
                            out.refined_samples)

@@ -3,7 +3,8 @@
 In the spirit of siMLPe (a clean-room design): the observed frames, relative to
 the last one, go to the DCT domain; blocks mix along the coefficient axis and
 along the joint features; a final linear map gives the future frames as
-offsets from the last observed pose. An untrained network predicts zero
+offsets from the last observed pose (with ``mirror_average``, averaged with the
+mirror image of the forecast of the mirrored observation). An untrained network predicts zero
 offsets, i.e. it starts as Zero-Velocity. Trained on clean windows only, it
 stands in for a typical frozen model in the benchmark and examples.
 """
@@ -23,6 +24,7 @@ from posefix.errors import PosefixInputError
 from posefix.models.base import FORMAT_VERSION, PretrainedModel
 from posefix.train.loop import update_average
 
+MIRROR_STEP = "mirror-average"
 
 
 def dct_matrix(n: int) -> torch.Tensor:
@@ -46,6 +48,8 @@ class ForecasterConfig(BaseModel):
     width: int = Field(256, ge=1)
     depth: int = Field(4, ge=1)
     scale_mm: float = Field(100.0, description="offsets are divided by this before the network")
+    mirror_average: bool = Field(False, description="forecast the observation and its mirror image (left and right "
+                                 "swapped) and average the two (the mirrored one mirrored back)")
     weights_sha256: str | None = None
     training: dict = Field(default_factory=dict)
 
@@ -89,8 +93,30 @@ class MLPForecaster(PretrainedModel, kind="forecaster", config=ForecasterConfig)
         self.skeleton, self.fps, self.observed_frames = config.skeleton, config.fps, config.observed
         self.network = network if network is not None else DCTMLPNetwork(config)
         self.network.eval()
+        self._mirror_perm = torch.from_numpy(skeletons.get(config.skeleton).mirror_permutation())
 
+    def active_steps(self) -> list[str]:
+        """The inference steps around the network that this model runs (``without`` switches one off)."""
+        return [MIRROR_STEP] if self.config.mirror_average else []
 
+    def without(self, step: str) -> MLPForecaster:
+        """The same network without one of its ``active_steps``: what the step buys."""
+        if step != MIRROR_STEP:
+            raise PosefixInputError(f"unknown forecaster step {step!r}; the forecaster has {MIRROR_STEP!r}")
+        plain = MLPForecaster(self.config.model_copy(update={"mirror_average": False}), self.network)
+        plain.name = self.name
+        return plain
+
+    def _mirrored(self, positions: torch.Tensor) -> torch.Tensor:
+        flipped = positions[:, :, self._mirror_perm].clone()
+        flipped[..., 0] = -flipped[..., 0]
+        return flipped
+
+    def _forecast(self, history: torch.Tensor) -> torch.Tensor:
+        step = self.forward_offsets(history)
+        if self.config.mirror_average:  # mirroring is an involution: the mirrored forecast mirrored back
+            step = 0.5 * (step + self._mirrored(self.forward_offsets(self._mirrored(history))))
+        return step
 
     def forward_offsets(self, observed: torch.Tensor) -> torch.Tensor:
         """(B, O, J, 3) mm -> (B, future, J, 3) mm, differentiable (for training)."""
@@ -107,7 +133,7 @@ class MLPForecaster(PretrainedModel, kind="forecaster", config=ForecasterConfig)
         pieces, produced = [], 0
         with torch.inference_mode():
             while produced < horizon:  # longer horizons: feed the forecast back
-                step = self.forward_offsets(history)
+                step = self._forecast(history)
                 pieces.append(step)
                 produced += step.shape[1]
                 history = torch.cat([history, step], dim=1)[:, -self.observed_frames:]

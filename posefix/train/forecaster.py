@@ -40,6 +40,8 @@ class TrainForecasterConfig(BaseModel):
     horizon_power: float = Field(0.0, ge=0, description="future frame h weighs h ** -horizon_power in the loss")
     ema: float = Field(0.0, ge=0, lt=1, description="decay of the weights' moving average the model keeps (0: none)")
     time_reversed: bool = Field(False, description="play each training window backward with probability 1/2")
+    mirror_average: bool = Field(False, description="the model averages its forecast with that of the mirrored "
+                                 "observation (an inference setting; the validation that chooses the step count uses it)")
     held_out: list[str] = Field([], description="train-split files left out of training (e.g. walking/walking_5), so that "
                                 "steps fitted after it on those files (a Refiner's blend and gate) see motion it has not fitted")
     check_every: int = Field(0, ge=0, description="score the weights on the validation split every this many steps and "
@@ -58,7 +60,8 @@ def run(config: TrainForecasterConfig, progress: bool = True) -> Path:
     windows = training_windows(find_root(config.data, config.skeleton, "train"), length=50 + config.future + (config.stride - 1 if config.all_starts else 0),
                                stride=config.stride,
                                phases=config.phases, speeds=config.speeds, skeleton=config.skeleton, held_out=config.held_out)
-    model_config = ForecasterConfig(skeleton=config.skeleton, width=config.width, depth=config.depth, future=config.future)
+    model_config = ForecasterConfig(skeleton=config.skeleton, width=config.width, depth=config.depth, future=config.future,
+                                    mirror_average=config.mirror_average)
     validation, described, checks = None, None, []
     if config.check_every:
         found = validation_sequences(config.data, config.skeleton, model_config.fps, config.held_out)
