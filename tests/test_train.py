@@ -292,12 +292,9 @@ def test_a_mirror_averaged_forecaster_forecasts_the_mirror_image_of_a_mirrored_o
     plain = train_forecaster(_constant_velocity_windows(rng, 64, 75), ForecasterConfig(width=16, depth=1), iterations=20, lr=3e-3)
     averaged = MLPForecaster(plain.config.model_copy(update={"mirror_average": True}), plain.network)
     assert averaged.active_steps() == ["mirror-average"] and plain.active_steps() == []
-    perm = skeletons.get("cmu25").mirror_permutation()
 
     def mirrored(x):
-        x = x[:, :, perm].clone()
-        x[..., 0] = -x[..., 0]
-        return x
+        return torch.from_numpy(skeletons.get("cmu25").mirror(x.numpy()))
 
     observed = torch.from_numpy(_constant_velocity_windows(rng, 4, 50)) + torch.randn(4, 50, 25, 3) * 20
     both = 0.5 * (plain.predict(observed, 25) + mirrored(plain.predict(mirrored(observed), 25)))

@@ -93,7 +93,6 @@ class MLPForecaster(PretrainedModel, kind="forecaster", config=ForecasterConfig)
         self.skeleton, self.fps, self.observed_frames = config.skeleton, config.fps, config.observed
         self.network = network if network is not None else DCTMLPNetwork(config)
         self.network.eval()
-        self._mirror_perm = torch.from_numpy(skeletons.get(config.skeleton).mirror_permutation())
 
     def active_steps(self) -> list[str]:
         """The inference steps around the network that this model runs (``without`` switches one off)."""
@@ -108,9 +107,7 @@ class MLPForecaster(PretrainedModel, kind="forecaster", config=ForecasterConfig)
         return plain
 
     def _mirrored(self, positions: torch.Tensor) -> torch.Tensor:
-        flipped = positions[:, :, self._mirror_perm].clone()
-        flipped[..., 0] = -flipped[..., 0]
-        return flipped
+        return torch.from_numpy(skeletons.get(self.skeleton).mirror(positions.numpy()))
 
     def _forecast(self, history: torch.Tensor) -> torch.Tensor:
         step = self.forward_offsets(history)
