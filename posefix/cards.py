@@ -79,7 +79,7 @@ def training_section(folder: Path, config: dict) -> str:
 - stages:
 {stages}
 - wall time {provenance['wall_time_s'] / 60:.1f} min in all on {machine['machine']}, {machine['cpus']} CPUs,
-  {machine['torch_threads']} torch threads (torch {machine['torch']}, posefix {code['posefix']}{commit})
+  {machine['torch_threads']} torch thread{'s' if machine['torch_threads'] != 1 else ''} (torch {machine['torch']}, posefix {code['posefix']}{commit})
 - data: {dataset.title} {splits}, {len(files)} files (sha256 of each in `provenance.json`), {len(held_out)} train files
   held out of training for validation; test files never seen{parents}
 - weights: half precision, sha256 `{config.get('weights_sha256')}`
@@ -339,9 +339,10 @@ def _describe(config: dict) -> str:
 
 def _own(method: str, kind: str) -> bool:
     """Whether a benchmark row is one of the model's own (or the row it is compared with)."""
-    method = re.sub(r"( oracle best-of-\d+| without horizon-blend| without tcd-gate)$", "", method)
-    if kind == "forecaster":
+    if kind == "forecaster":  # its ablation rows ("mlp without mirror-average") are its own too
+        method = re.sub(r" without [\w-]+$", "", method)
         return (method == "mlp" or method.endswith(" + mlp")) and "tcd" not in method
+    method = re.sub(r"( oracle best-of-\d+| without horizon-blend| without tcd-gate)$", "", method)
     if kind == "tcd":
         return "tcd" in method
     base = method.removesuffix(" + refiner")

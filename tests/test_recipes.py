@@ -239,7 +239,7 @@ def test_forecaster_card_is_written_from_provenance_and_forecast_records(quick_r
 
     r = forecast_record
     records = [r("mlp", 11.0, ms=80), r("zero-velocity", 153.2), r("constant-velocity", 190.0), r("mlp", 112.5),
-               r("PGBIG (published)", 107.4, kind="published"), r("tcd", 104.0),
+               r("mlp without mirror-average", 113.1), r("PGBIG (published)", 107.4, kind="published"), r("tcd", 104.0),
                r("published: TCD oracle best-of-5", 100.1, kind="published oracle best-of-5"),
                r("repairer + mlp", 113.0, "leg-arm"), r("repairer + zero-velocity", 153.9, "leg-arm"),
                {**r("mlp", 2.0), "metric": "predictor ms/window", "kind": "timing"}]
@@ -253,6 +253,7 @@ def test_forecaster_card_is_written_from_provenance_and_forecast_records(quick_r
     assert card.startswith("# h36m22-mlp\n\n> MPJPE 112.5 mm at 1000 ms on clean input (zero-velocity 153.2, "
                            "constant-velocity 190.0; PGBIG (published) 107.4)")
     assert "| mlp | 11.0 | 112.5 |" in card and "| zero-velocity | - | 153.2 |" in card
+    assert "| mlp without mirror-average | - | 113.1 |" in card  # what its own inference step buys
     assert "| PGBIG (published) | - | 107.4 |" in card
     assert "| published: TCD oracle best-of-5 | 100.1 |" in card.split("Oracle best-of-N rows")[1]
     assert "| repairer + mlp | 113.0 |" in card
