@@ -343,8 +343,8 @@ def _own(method: str, kind: str) -> bool:
         method = re.sub(r" without [\w-]+$", "", method)
         return (method == "mlp" or method.endswith(" + mlp")) and "tcd" not in method
     method = re.sub(r"( oracle best-of-\d+| without horizon-blend| without tcd-gate)$", "", method)
-    if kind == "tcd":
-        return "tcd" in method
+    if kind == "tcd":  # not the Refiner's "... without tcd-gate" rows
+        return "tcd" in re.sub(r" without [\w-]+", "", method)
     base = method.removesuffix(" + refiner")
     return base in PREDICTORS or any(base.endswith(f" + {p}") for p in PREDICTORS)
 

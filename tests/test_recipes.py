@@ -311,6 +311,24 @@ def test_refiner_card_sets_each_predictor_beside_its_refined_rows(quick_runs, tm
     assert "| mlp + refiner without tcd-gate | 99.5 |" in card
 
 
+def test_tcd_card_keeps_its_own_rows_and_not_the_refiners_ablations(quick_runs, tmp_path):
+    final = final_copy(quick_runs, "h36m22-tcd", tmp_path)
+
+    r = forecast_record
+    records = [r("zero-velocity", 150.0), r("tcd", 120.0), r("tcd oracle best-of-5", 125.0, kind="oracle best-of-5"),
+               r("mlp", 100.0), r("zero-velocity + refiner without tcd-gate", 140.0),
+               r("zero-velocity + refiner without tcd-gate oracle best-of-5", 139.0, kind="oracle best-of-5"),
+               r("repairer + tcd", 121.0, "leg-arm"), r("repairer + mlp + refiner without tcd-gate", 99.0, "leg-arm")]
+    (tmp_path / "forecast.json").write_text(json.dumps(records))
+    result = CliRunner().invoke(app, ["card", str(final), "--forecast", str(tmp_path / "forecast.json")])
+    assert result.exit_code == 0, result.output
+    card = (final / "CARD.md").read_text()
+    assert card.startswith("# h36m22-tcd\n\n> MPJPE 120.0 mm at 1000 ms on clean input (zero-velocity 150.0)")
+    assert "| tcd oracle best-of-5 | 125.0 |" in card.split("Oracle best-of-N rows")[1]
+    assert "| repairer + tcd | 121.0 |" in card and "| mlp | 100.0 |" in card
+    assert "tcd-gate" not in card
+
+
 def test_card_tables_put_horizons_in_time_order():
     from posefix.cards import markdown_table
 
