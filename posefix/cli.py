@@ -493,6 +493,7 @@ class Task(str, Enum):
     pipeline = "pipeline"
     speed = "speed"
     long = "long"
+    gaps = "gaps"
 
 
 @app.command()
@@ -506,7 +507,8 @@ def bench(
                               "of live repair (posefix.Stream); forecast: MPJPE per horizon of every "
                               "predictor and TCD, raw / repaired / repaired and refined; pipeline: the same for one "
                               "--predictor; speed: repair timings versus steps; long: time and peak memory of one "
-                              "repair against the sequence's length (--length)."),
+                              "repair against the sequence's length (--length); gaps: r-ADE on gaps longer than a Repairer's "
+                              "window (--gap) in 12 s pieces of the test recordings."),
     predictor: str = typer.Option("mlp", help="With --task pipeline: zero-velocity, constant-velocity, mlp, tcd or MODULE:FACTORY."),
     data: Optional[Path] = typer.Option(None, help="CMU-Mocap folder with test/ (default ../shared/data/cmu_mocap)."),
     model: Optional[str] = typer.Option(None, help="Repairer to evaluate beside the baselines (default: the shipped one "
@@ -517,7 +519,8 @@ def bench(
                                 "of its inference steps switched off in turn (one row a step: what the step buys; "
                                 "pipeline: the forecast from each such repair). With forecast or pipeline: also the "
                                 "Refiner without each of its fitted steps (horizon-blend, tcd-gate), and a predictor without its own "
-                                "(the MLP's mirror-average, where its config turns it on)."),
+                                "(the MLP's mirror-average, where its config turns it on). With gaps: the Repairer without each "
+                                "step that acts only on gaps longer than its window."),
     refiner: Optional[str] = typer.Option(None, help="With forecast/pipeline: the Refiner behind each predictor (default: "
                                           "the shipped one for the skeleton, if any; 'none' to skip)."),
     tcd: Optional[str] = typer.Option(None, help="With --task forecast: the TCD forecaster to evaluate (default: the "
@@ -529,6 +532,9 @@ def bench(
     seed: int = typer.Option(0, min=0, max=SEED_MAX, help="Seed of the corruptions."),
     length: list[int] = typer.Option([1000, 10000, 100000], min=2, help="With --task long: frames of the repaired sequence; "
                                      "repeat the option (1000000 took 24 minutes on 2 busy cores)."),
+    gap: list[int] = typer.Option([30, 60, 100, 150], min=1, help="With --task gaps: gap lengths in frames at the "
+                                  "protocol's rate; each is scored with every joint missing and with the right leg "
+                                  "missing (repeat the option)."),
     cameras: bool = typer.Option(False, "--cameras", help="With --task repair: also score every window seen from a random "
                                  "camera (one seeded random rotation a window), as 3D pose estimators report poses; rows "
                                  "named '(camera frame)'."),
@@ -567,6 +573,9 @@ def bench(
         if json_path:
             write_json(records, json_path)
             console.print(f"wrote {len(records)} records to {json_path}")
+        return
+    if task == Task.gaps:
+        _gap_bench(protocol, data, model, gap, ablate=ablate, quick=quick, seed=seed, samples=samples, json_path=json_path)
         return
     windows = protocol_windows(protocol, data, task="repair" if task in (Task.repair, Task.speed, Task.stream) else "forecast",
                                quick=quick)
@@ -689,6 +698,36 @@ def _ablated(repairer) -> dict:
     if repairer is None:
         raise PosefixInputError("--ablate switches off the inference steps of a Repairer; pass --model")
     return {f"repairer without {step}": repairer.without(step) for step in repairer.active_steps()}
+
+
+def _gap_bench(protocol, data, model, gaps, *, ablate, quick, seed, samples, json_path) -> None:
+    """`posefix bench --task gaps`: linear interpolation and the Repairer on long gaps (posefix.bench.gaps)."""
+    from rich.progress import Progress
+
+    from posefix.baselines import LinearInterpolation
+    from posefix.bench import report
+    from posefix.bench.gaps import GAP_KINDS, GAP_STEPS, PIECE_SECONDS, PROTOCOL_SKELETONS, gap_pieces, run_gap_bench
+    from posefix.bench.records import write_json
+
+    pieces = gap_pieces(protocol, data, count=20 if quick else 60)
+    model = _shipped_or(model, "repairer", PROTOCOL_SKELETONS[protocol], 25.0)
+    methods = {"linear-interp": LinearInterpolation()}
+    if model != "none":
+        repairer = methods["repairer"] = _repair_stage(RepairMethod.repairer, model)
+        if ablate:
+            methods.update({f"repairer without {step}": repairer.without(step) for step in GAP_STEPS
+                            if step in repairer.active_steps()})
+    elif ablate:
+        raise PosefixInputError("--ablate switches off the inference steps of a Repairer; pass --model")
+    console.print(f"{protocol}: {len(pieces)} pieces of {PIECE_SECONDS:g} s from the test recordings")
+    with Progress(console=err_console, transient=True) as progress:
+        bar = progress.add_task("gaps", total=len(methods) * len(GAP_KINDS) * len(gaps))
+        records = run_gap_bench(pieces, methods, protocol=protocol, gaps=gaps, seed=seed, samples=samples,
+                                on_progress=lambda: progress.advance(bar))
+    console.print(report.gap_table(records))
+    if json_path:
+        write_json(records, json_path)
+        console.print(f"wrote {len(records)} records to {json_path}")
 
 
 def _shipped_or(choice: str | None, kind: str, skeleton: str, fps: float) -> str:

@@ -1,10 +1,16 @@
 """The benchmark reproduces the reference figures of PROTOCOLS.md on the full P1 test windows."""
 
+import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from posefix import skeletons
 from posefix.baselines import LinearInterpolation, PCACompletion
+from posefix.bench.gaps import GAP_KINDS, gap_masks
 from posefix.bench.protocols import p1_windows
 from posefix.bench.repair import run_repair_bench
+from posefix.errors import PosefixInputError
 
 REFERENCE_LINEAR = {"random-joints-0.1": 8.0, "random-joints-0.2": 9.2, "random-joints-0.4": 13.4}
 REFERENCE_PCA = {"random-joints-0.1": 7.9, "random-joints-0.2": 8.4, "random-joints-0.4": 11.3}
@@ -70,3 +76,21 @@ def test_speed_bench_sets_each_setting_beside_the_paper_network_with_as_many_sam
     reference = timed[("reference (paper network, ddpm 50 x 1)", "ms/window @ batch 1")]
     speedup = timed[("ddim 1 steps x 1 samples", SPEEDUP)].value
     assert speedup == pytest.approx(reference.value / ours.value) and speedup > 10
+
+
+@settings(max_examples=40, deadline=None)
+@given(length=st.integers(1, 100), kind=st.sampled_from(GAP_KINDS), seed=st.integers(0, 2**16))
+def test_a_gap_hides_its_frames_in_the_middle_third_of_each_piece(length, kind, seed):
+    mask = gap_masks((6, 300, 25), kind, length, "cmu25", np.random.default_rng(seed))
+    hidden_frames = (~mask).any(axis=2)  # (pieces, frames)
+    assert (hidden_frames.sum(axis=1) == length).all()
+    starts = hidden_frames.argmax(axis=1)
+    assert (starts >= 100).all() and (starts + length <= 200).all()
+    assert (hidden_frames[np.arange(6)[:, None], starts[:, None] + np.arange(length)]).all()  # one run, not scattered
+    hidden_joints = sorted(set(np.nonzero((~mask).any(axis=1))[1]))
+    assert hidden_joints == (list(range(25)) if kind == "all" else sorted(skeletons.get("cmu25").limb("right_leg")))
+
+
+def test_a_gap_longer_than_the_middle_third_is_refused():
+    with pytest.raises(PosefixInputError, match="middle third"):
+        gap_masks((2, 300, 25), "all", 101, "cmu25", np.random.default_rng(0))

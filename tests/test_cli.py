@@ -143,3 +143,23 @@ def test_bench_long_times_one_repair_per_length_beside_linear_interpolation(tmp_
     assert {(r["method"], r["corruption"]) for r in records} == {
         (m, f"{n} frames") for m in ("linear-interp", "repairer") for n in (120, 600)}
     assert all(r["value"] >= 0 for r in records) and "peak MB above start" in out.stdout
+
+
+def test_bench_gaps_shows_what_the_steps_for_gaps_longer_than_a_window_buy(tmp_path):
+    json_path = tmp_path / "gaps.json"
+    out = run("bench", "--task", "gaps", "--quick", "--gap", "60", "--ablate", "--json", json_path)
+    assert out.returncode == 0, out.stderr
+    import json
+
+    score = {(r["method"], r["corruption"]): r["value"] for r in json.loads(json_path.read_text())}
+    assert set(score) == {(m, p) for p in ("all-missing-60", "leg-missing-60") for m in (
+        "linear-interp", "repairer", "repairer without sparse-window-fallback", "repairer without unseen-joint-interpolation")}
+    # A leg that a whole window never sees: the network alone is far off, interpolation across the gap less so.
+    assert score[("repairer without unseen-joint-interpolation", "leg-missing-60")] > 1.1 * score[("repairer", "leg-missing-60")]
+    assert score[("repairer", "leg-missing-60")] < 0.9 * score[("linear-interp", "leg-missing-60")]
+    # Windows that see almost nothing: the network extrapolates from one side, interpolation does better.
+    assert score[("repairer without sparse-window-fallback", "all-missing-60")] > score[("repairer", "all-missing-60")]
+    out = run("bench", "--task", "gaps", "--protocol", "cmu-literature")
+    assert out.returncode != 0 and "whole recordings" in out.stderr
+    out = run("bench", "--task", "gaps", "--quick", "--model", "none", "--gap", "150")
+    assert out.returncode != 0 and "middle third" in out.stderr

@@ -71,3 +71,8 @@ def long_table(records: list[Record]) -> Table:
     table.caption = ("peak MB above start: the process's memory high-water mark during the repair, above what it held "
                      "before; working MB: that less the output (positions, uncertainty and samples returned)")
     return table
+
+
+def gap_table(records: list[Record]) -> Table:
+    return pivot_table(records, "r-ADE (mm) on the hidden joints: one gap in each 12 s piece (all joints or the right leg, "
+                       "N frames)", rows="method", columns="corruption")
