@@ -79,18 +79,19 @@ def test_speed_bench_sets_each_setting_beside_the_paper_network_with_as_many_sam
 
 
 @settings(max_examples=40, deadline=None)
-@given(length=st.integers(1, 100), kind=st.sampled_from(GAP_KINDS), seed=st.integers(0, 2**16))
-def test_a_gap_hides_its_frames_in_the_middle_third_of_each_piece(length, kind, seed):
+@given(length=st.integers(1, 200), kind=st.sampled_from(GAP_KINDS), seed=st.integers(0, 2**16))
+def test_a_gap_hides_its_frames_around_the_middle_third_of_each_piece(length, kind, seed):
     mask = gap_masks((6, 300, 25), kind, length, "cmu25", np.random.default_rng(seed))
     hidden_frames = (~mask).any(axis=2)  # (pieces, frames)
     assert (hidden_frames.sum(axis=1) == length).all()
     starts = hidden_frames.argmax(axis=1)
-    assert (starts >= 100).all() and (starts + length <= 200).all()
+    centres = starts + length // 2
+    assert (centres >= 100).all() and (centres <= 200).all() and (starts + length <= 300).all()
     assert (hidden_frames[np.arange(6)[:, None], starts[:, None] + np.arange(length)]).all()  # one run, not scattered
     hidden_joints = sorted(set(np.nonzero((~mask).any(axis=1))[1]))
     assert hidden_joints == (list(range(25)) if kind == "all" else sorted(skeletons.get("cmu25").limb("right_leg")))
 
 
-def test_a_gap_longer_than_the_middle_third_is_refused():
+def test_a_gap_longer_than_two_thirds_of_a_piece_is_refused():
     with pytest.raises(PosefixInputError, match="middle third"):
-        gap_masks((2, 300, 25), "all", 101, "cmu25", np.random.default_rng(0))
+        gap_masks((2, 300, 25), "all", 201, "cmu25", np.random.default_rng(0))

@@ -161,5 +161,5 @@ def test_bench_gaps_shows_what_the_steps_for_gaps_longer_than_a_window_buy(tmp_p
     assert score[("repairer without sparse-window-fallback", "all-missing-60")] > score[("repairer", "all-missing-60")]
     out = run("bench", "--task", "gaps", "--protocol", "cmu-literature")
     assert out.returncode != 0 and "whole recordings" in out.stderr
-    out = run("bench", "--task", "gaps", "--quick", "--model", "none", "--gap", "150")
+    out = run("bench", "--task", "gaps", "--quick", "--model", "none", "--gap", "250")
     assert out.returncode != 0 and "middle third" in out.stderr

@@ -2,7 +2,7 @@
 
 The protocols' corruptions fit inside one 50-frame window, where the Repairer's steps for longer gaps
 (``GAP_STEPS``) cannot act. Here the protocol's test recordings, at its rate and on its skeleton, are cut into 12 s
-pieces (evenly spread over the split), and each piece gets one gap that starts in its middle third (seeded): every
+pieces (evenly spread over the split), and each piece gets one gap centred in its middle third (seeded): every
 joint missing for N frames (``all-missing-N``) or the right leg missing for N frames (``leg-missing-N``). Score:
 r-ADE (mm) over the hidden joints of the mean of the samples, linear interpolation beside.
 """
@@ -42,14 +42,16 @@ def gap_pieces(protocol: str, data=None, *, count: int = 60, fps: float = 25.0) 
 
 
 def gap_masks(shape: tuple[int, int, int], kind: str, length: int, skeleton: str, rng: np.random.Generator) -> np.ndarray:
-    """(N, T, J) True where observed: one gap of ``length`` frames per piece, starting in its middle third."""
+    """(N, T, J) True where observed: one gap of ``length`` frames per piece, its centre in the piece's middle third
+    (so a gap of up to two thirds of the piece has observed frames on both sides)."""
     pieces, frames, joints = shape
-    if not 0 < length <= frames // 3:
-        raise PosefixInputError(f"a gap of {length} frames does not fit the middle third of a {frames}-frame piece; "
-                                f"choose 1 to {frames // 3}")
+    if not 0 < length <= 2 * frames // 3:
+        raise PosefixInputError(f"a gap of {length} frames does not fit a {frames}-frame piece with its centre in the "
+                                f"middle third; choose 1 to {2 * frames // 3}")
     hidden = list(range(joints)) if kind == "all" else skeletons.get(skeleton).limb("right_leg")
     mask = np.ones(shape, dtype=bool)
-    for i, start in enumerate(rng.integers(frames // 3, 2 * frames // 3 - length + 1, size=pieces)):
+    for i, centre in enumerate(rng.integers(frames // 3, 2 * frames // 3 + 1, size=pieces)):
+        start = centre - length // 2
         mask[i, start:start + length, hidden] = False
     return mask
 
