@@ -29,10 +29,12 @@ QUICK = {
     "cmu25-tcd": ["tcd.short_iterations=2", "tcd.long_iterations=2"],
     "h36m17-repairer": ["*.iterations=3", "repairer.depth=1", "repairer.width=32", "repairer.speeds=[1.0]",
                         "sampler.windows=4", "sampler.samplers=[[1,1],[1,2]]", "uncertainty.min_count=5",
-                        'uncertainty.patterns=["random-joints-0.4","leg-arm"]'],
+                        'uncertainty.patterns=["random-joints-0.4","leg-arm"]', "gap-steps.pieces=2", "gap-steps.gaps=[60]",
+                        "gap-steps.samples=1"],
     "h36m22-repairer": ["*.iterations=3", "repairer.depth=1", "repairer.width=32", "repairer.speeds=[1.0]",
                         "sampler.windows=4", "sampler.samplers=[[1,1]]", "uncertainty.min_count=5", "uncertainty.stride=25",
-                        'uncertainty.patterns=["random-joints-0.4"]'],
+                        'uncertainty.patterns=["random-joints-0.4"]', "gap-steps.pieces=2", "gap-steps.gaps=[60]",
+                        "gap-steps.samples=1"],
     "h36m22-mlp": ["forecaster.iterations=3", "forecaster.width=32", "forecaster.depth=1"],
     "h36m22-refiner": ["refiner.iterations=2", "refiner.strength_windows=4", "refiner.strengths=[0.5,1.0]",
                        "refiner.stride=25", "refiner.phases=[0.0]", "blend.stride=100", "gate.stride=100"],
@@ -309,6 +311,18 @@ def test_refiner_card_sets_each_predictor_beside_its_refined_rows(quick_runs, tm
     assert "| share for `mlp@0123456789ab` when named | 0.25 |" in card
     assert "| mlp with its own shares: error / the better (validation) | 0.95 |" in card
     assert "| mlp + refiner without tcd-gate | 99.5 |" in card
+
+
+def test_the_gap_steps_stage_drops_a_long_gap_step_only_where_it_does_not_pay(quick_runs):
+    model = Repairer.from_pretrained(quick_runs("h36m17-repairer") / "final")
+    chosen = model.config.training["gap_steps"]
+    assert set(chosen["r_ade_mm"]) == {"repairer", "without sparse-window-fallback", "without unseen-joint-interpolation"}
+    assert set(chosen["r_ade_mm"]["repairer"]) == {"all-missing-60", "leg-missing-60"} and "validation split" in chosen["on"]
+    mean = chosen["mean_r_ade_mm"]
+    assert chosen["dropped"] == [s for s in ("sparse-window-fallback", "unseen-joint-interpolation")
+                                 if mean[f"without {s}"] <= mean["repairer"]]
+    assert not set(chosen["dropped"]) & set(model.config.inference)
+    assert {"sparse-window-fallback", "unseen-joint-interpolation"} - set(chosen["dropped"]) <= set(model.config.inference)
 
 
 def test_tcd_card_keeps_its_own_rows_and_not_the_refiners_ablations(quick_runs, tmp_path):

@@ -31,12 +31,17 @@ def gap_pieces(protocol: str, data=None, *, count: int = 60, fps: float = 25.0) 
     if protocol not in PROTOCOL_SKELETONS:
         raise PosefixInputError(f"--task gaps cuts whole recordings of {', '.join(PROTOCOL_SKELETONS)}; not {protocol!r}")
     skeleton = PROTOCOL_SKELETONS[protocol]
+    sequences = [seq for _, seq in load_split(find_root(data, skeleton, "test"), "test", fps=fps, skeleton=skeleton)]
+    return cut_pieces(sequences, fps, count, f"test recording of {protocol}")
+
+
+def cut_pieces(sequences, fps: float, count: int, what: str = "recording") -> np.ndarray:
+    """(count, frames, J, 3) mm: 12 s pieces of ``sequences`` (each cut end to end), evenly spread over them."""
     frames = round(PIECE_SECONDS * fps)
-    pieces = [seq.positions[start:start + frames]
-              for _, seq in load_split(find_root(data, skeleton, "test"), "test", fps=fps, skeleton=skeleton)
+    pieces = [seq.positions[start:start + frames] for seq in sequences
               for start in range(0, len(seq.positions) - frames + 1, frames)]
     if not pieces:
-        raise PosefixInputError(f"no test recording of {protocol} is {PIECE_SECONDS:g} s long")
+        raise PosefixInputError(f"no {what} is {PIECE_SECONDS:g} s long")
     chosen = np.unique(np.linspace(0, len(pieces) - 1, min(count, len(pieces))).round().astype(int))
     return np.stack([pieces[i] for i in chosen]).astype(np.float32)
 
@@ -57,9 +62,11 @@ def gap_masks(shape: tuple[int, int, int], kind: str, length: int, skeleton: str
 
 
 def run_gap_bench(pieces: np.ndarray, methods: dict[str, RepairStage], *, protocol: str, gaps=(30, 60, 100, 150),
-                  fps: float = 25.0, seed: int = 0, samples: int = 5, on_progress=None) -> list[Record]:
-    """r-ADE records of every method on every gap pattern (``all-missing-N``, ``leg-missing-N``)."""
-    skeleton = PROTOCOL_SKELETONS[protocol]
+                  fps: float = 25.0, seed: int = 0, samples: int = 5, skeleton: str | None = None,
+                  on_progress=None) -> list[Record]:
+    """r-ADE records of every method on every gap pattern (``all-missing-N``, ``leg-missing-N``); ``skeleton``: the
+    protocol's unless given (for pieces of another split)."""
+    skeleton = skeleton or PROTOCOL_SKELETONS[protocol]
     rng = np.random.default_rng(seed)
     patterns = {f"{kind}-missing-{n}": gap_masks(pieces.shape[:3], kind, n, skeleton, rng) for n in gaps for kind in GAP_KINDS}
     records = []

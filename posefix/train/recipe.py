@@ -53,6 +53,7 @@ def _tasks() -> dict[str, Task]:
     from posefix.train.end_correction import FitEndCorrectionConfig, fit_repairer_end_correction
     from posefix.train.forecaster import TrainForecasterConfig
     from posefix.train.gap_blend import FitGapBlendConfig, fit_gap_blend
+    from posefix.train.gap_steps import ChooseGapStepsConfig, choose_gap_steps
     from posefix.train.forecaster import run as train_forecaster
     from posefix.train.horizon_blend import FitHorizonBlendConfig, fit_horizon_blend
     from posefix.train.refiner import TrainRefinerConfig, train_refiner
@@ -69,6 +70,7 @@ def _tasks() -> dict[str, Task]:
         "fit-gap-blend": Task(FitGapBlendConfig, lambda c, resume, progress: fit_gap_blend(c, progress=progress), True),
         "calibrate-uncertainty": Task(CalibrateUncertaintyConfig,
                                       lambda c, resume, progress: calibrate_uncertainty(c, progress=progress), True),
+        "choose-gap-steps": Task(ChooseGapStepsConfig, lambda c, resume, progress: choose_gap_steps(c, progress=progress), True),
         "train-refiner": Task(TrainRefinerConfig, lambda c, resume, progress: train_refiner(c, resume=resume, progress=progress)),
         "fit-horizon-blend": Task(FitHorizonBlendConfig, lambda c, resume, progress: fit_horizon_blend(c, progress=progress),
                                   True),
