@@ -65,7 +65,7 @@ def run_gap_bench(pieces: np.ndarray, methods: dict[str, RepairStage], *, protoc
                   fps: float = 25.0, seed: int = 0, samples: int = 5, skeleton: str | None = None,
                   on_progress=None) -> list[Record]:
     """r-ADE records of every method on every gap pattern (``all-missing-N``, ``leg-missing-N``); ``skeleton``: the
-    protocol's unless given (for pieces of another split)."""
+    protocol's unless given (for pieces of another split); ``on_progress`` is called with each record."""
     skeleton = skeleton or PROTOCOL_SKELETONS[protocol]
     rng = np.random.default_rng(seed)
     patterns = {f"{kind}-missing-{n}": gap_masks(pieces.shape[:3], kind, n, skeleton, rng) for n in gaps for kind in GAP_KINDS}
@@ -81,5 +81,5 @@ def run_gap_bench(pieces: np.ndarray, methods: dict[str, RepairStage], *, protoc
             records.append(Record(name, pattern, "r-ADE", float(error), n_windows=len(pieces), seconds=seconds,
                                   task="gaps", protocol=protocol))
             if on_progress:
-                on_progress()
+                on_progress(records[-1])
     return records

@@ -14,9 +14,10 @@ import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field, PositiveInt
 
-from posefix.bench.gaps import GAP_STEPS, cut_pieces, run_gap_bench
+from posefix.bench.gaps import GAP_KINDS, GAP_STEPS, cut_pieces, run_gap_bench
 from posefix.errors import PosefixInputError
 from posefix.models.repairer import Repairer
+from posefix.train.progress import TrainingProgress
 from posefix.train.windows import validation_sequences
 
 
@@ -50,8 +51,11 @@ def choose_gap_steps(config: ChooseGapStepsConfig, progress: bool = True) -> Pat
     pieces = cut_pieces(sequences, source.config.fps, config.pieces, f"validation recording ({described})")
     steps = [step for step in GAP_STEPS if step in source.active_steps()]
     variants = {"repairer": source, **{f"without {step}": source.without(step) for step in steps}}
+    bar = TrainingProgress(len(variants) * len(GAP_KINDS) * len(config.gaps), enabled=progress, unit=" mm",
+                           quantity="r-ADE", label="repairing long gaps")
     records = run_gap_bench(pieces, variants, protocol="", gaps=config.gaps, fps=source.config.fps, seed=config.seed,
-                            samples=config.samples, skeleton=source.skeleton)
+                            samples=config.samples, skeleton=source.skeleton, on_progress=lambda r: bar.update(1, r.value))
+    bar.close()
     r_ade = {name: {r.corruption: round(r.value, 2) for r in records if r.method == name} for name in variants}
     mean = {name: float(np.mean(list(scores.values()))) for name, scores in r_ade.items()}
     dropped = [step for step in steps if mean[f"without {step}"] <= mean["repairer"]]
