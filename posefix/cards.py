@@ -8,6 +8,7 @@ recipe run that made it) and the benchmark's JSON records. Nothing in a card is 
 
 from __future__ import annotations
 
+import itertools
 import json
 import re
 from pathlib import Path
@@ -68,6 +69,17 @@ def training_section(folder: Path, config: dict) -> str:
     moved = provenance.get("checkout_at_end", {}).get("git_commit")
     if moved:
         commit += f"; the checkout moved to {moved[:10]} during the run, the stages ran the code they started with"
+    # A resumed run keeps the stages done earlier: say which code and threads each ran with.
+    ran = [(s.get("code", {}).get("git_commit", "")[:10], s["config"].get("threads")) for s in provenance["stages"]]
+    if len(set(ran)) > 1:
+        parts, first = [], 1
+        for (sha, threads), group in itertools.groupby(ran):
+            last = first + len(list(group)) - 1
+            which = f"stage {first}" if first == last else f"stages {first}-{last}"
+            threads_text = f" ({threads} thread{'s' if threads != 1 else ''})" if threads else ""
+            parts.append(f"{which} at {sha or 'an unknown commit'}{threads_text}")
+            first = last + 1
+        commit += "; resumed: " + ", ".join(parts)
     from posefix.io.dataset import dataset_of
 
     dataset = dataset_of(config["skeleton"])

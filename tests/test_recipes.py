@@ -325,6 +325,20 @@ def test_the_gap_steps_stage_drops_a_long_gap_step_only_where_it_does_not_pay(qu
     assert {"sparse-window-fallback", "unseen-joint-interpolation"} - set(chosen["dropped"]) <= set(model.config.inference)
 
 
+def test_a_resumed_runs_card_says_which_code_each_stage_ran(quick_runs, tmp_path):
+    from posefix.cards import training_section
+
+    final = final_copy(quick_runs, "h36m17-repairer", tmp_path)
+    provenance = json.loads((final / "provenance.json").read_text())
+    provenance["stages"][-1]["code"] = {"posefix": "0.1.0", "git_commit": "f" * 40, "git_dirty": False}
+    provenance["stages"][-1]["config"]["threads"] = 1
+    (final / "provenance.json").write_text(json.dumps(provenance))
+    earlier = provenance["stages"][0]["code"]["git_commit"][:10]
+    text = training_section(final, json.loads((final / "config.json").read_text()))
+    assert f"resumed: stages 1-4 at {earlier}" in text and "stage 5 at ffffffffff (1 thread)" in text
+    assert "  1. `repairer` (train-repairer" in text and "  5. `gap-steps` (choose-gap-steps" in text
+
+
 def test_tcd_card_keeps_its_own_rows_and_not_the_refiners_ablations(quick_runs, tmp_path):
     final = final_copy(quick_runs, "h36m22-tcd", tmp_path)
 
