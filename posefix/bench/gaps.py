@@ -1,6 +1,6 @@
 """Gaps longer than a Repairer's window, in whole recordings (`posefix bench --task gaps`).
 
-The protocols' corruptions fit inside one 50-frame window, where the Repairer's steps for longer gaps
+The protocols' corruptions fit inside one model window (25 or 50 frames), where the Repairer's steps for longer gaps
 (``GAP_STEPS``) cannot act. Here the protocol's test recordings, at its rate and on its skeleton, are cut into 12 s
 pieces (evenly spread over the split), and each piece gets one gap centred in its middle third (seeded): every
 joint missing for N frames (``all-missing-N``) or the right leg missing for N frames (``leg-missing-N``). Score:
