@@ -722,8 +722,8 @@ def _gap_bench(protocol, data, model, gaps, *, ablate, quick, seed, samples, jso
     console.print(f"{protocol}: {len(pieces)} pieces of {PIECE_SECONDS:g} s from the test recordings")
     with Progress(console=err_console, transient=True) as progress:
         bar = progress.add_task("gaps", total=len(methods) * len(GAP_KINDS) * len(gaps))
-        records = run_gap_bench(pieces, methods, protocol=protocol, gaps=gaps, seed=seed, samples=samples,
-                                on_progress=lambda record: progress.advance(bar))
+        records = run_gap_bench(pieces, methods, skeleton=PROTOCOL_SKELETONS[protocol], protocol=protocol, gaps=gaps,
+                                seed=seed, samples=samples, on_progress=lambda record: progress.advance(bar))
     console.print(report.gap_table(records))
     if json_path:
         write_json(records, json_path)

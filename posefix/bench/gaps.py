@@ -61,21 +61,20 @@ def gap_masks(shape: tuple[int, int, int], kind: str, length: int, skeleton: str
     return mask
 
 
-def run_gap_bench(pieces: np.ndarray, methods: dict[str, RepairStage], *, protocol: str, gaps=(30, 60, 100, 150),
-                  fps: float = 25.0, seed: int = 0, samples: int = 5, skeleton: str | None = None,
+def run_gap_bench(pieces: np.ndarray, methods: dict[str, RepairStage], *, skeleton: str, protocol: str = "",
+                  gaps=(30, 60, 100, 150), fps: float = 25.0, seed: int = 0, samples: int = 5,
                   on_progress=None) -> list[Record]:
-    """r-ADE records of every method on every gap pattern (``all-missing-N``, ``leg-missing-N``); ``skeleton``: the
-    protocol's unless given (for pieces of another split); ``on_progress`` is called with each record."""
-    skeleton = skeleton or PROTOCOL_SKELETONS[protocol]
+    """r-ADE records of every method on every gap pattern (``all-missing-N``, ``leg-missing-N``); ``on_progress`` is
+    called with each record."""
     rng = np.random.default_rng(seed)
-    patterns = {f"{kind}-missing-{n}": gap_masks(pieces.shape[:3], kind, n, skeleton, rng) for n in gaps for kind in GAP_KINDS}
+    masks = {f"{kind}-missing-{n}": gap_masks(pieces.shape[:3], kind, n, skeleton, rng) for n in gaps for kind in GAP_KINDS}
+    observed = {pattern: np.where(mask[..., None], pieces, np.nan).astype(np.float32) for pattern, mask in masks.items()}
     records = []
     for name, method in methods.items():
         options = {"samples": samples} if "samples" in method.options else {}
-        for pattern, mask in patterns.items():
-            observed = np.where(mask[..., None], pieces, np.nan).astype(np.float32)
+        for pattern, mask in masks.items():
             start = time.perf_counter()
-            result = Pipeline(pre=method)(observed, mask, fps=fps, seed=seed, repair_options=options)
+            result = Pipeline(pre=method)(observed[pattern], mask, fps=fps, seed=seed, repair_options=options)
             seconds = time.perf_counter() - start
             error = np.linalg.norm(result.repaired - pieces, axis=-1)[~mask].mean()
             records.append(Record(name, pattern, "r-ADE", float(error), n_windows=len(pieces), seconds=seconds,

@@ -53,8 +53,8 @@ def choose_gap_steps(config: ChooseGapStepsConfig, progress: bool = True) -> Pat
     variants = {"repairer": source, **{f"without {step}": source.without(step) for step in steps}}
     bar = TrainingProgress(len(variants) * len(GAP_KINDS) * len(config.gaps), enabled=progress, unit=" mm",
                            quantity="r-ADE", label="repairing long gaps")
-    records = run_gap_bench(pieces, variants, protocol="", gaps=config.gaps, fps=source.config.fps, seed=config.seed,
-                            samples=config.samples, skeleton=source.skeleton, on_progress=lambda r: bar.update(1, r.value))
+    records = run_gap_bench(pieces, variants, skeleton=source.skeleton, gaps=config.gaps, fps=source.config.fps,
+                            seed=config.seed, samples=config.samples, on_progress=lambda r: bar.update(1, r.value))
     bar.close()
     r_ade = {name: {r.corruption: round(r.value, 2) for r in records if r.method == name} for name in variants}
     mean = {name: float(np.mean(list(scores.values()))) for name, scores in r_ade.items()}
