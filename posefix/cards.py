@@ -66,9 +66,11 @@ def training_section(folder: Path, config: dict) -> str:
                        for i, s in enumerate(provenance["stages"], 1))
     parents = "".join(f"\n- parent: `{name}`, weights sha256 `{sha}`" for name, sha in provenance["parents"].items())
     commit = f", commit {code['git_commit'][:10]}{' (uncommitted changes)' if code.get('git_dirty') else ''}" if code.get("git_commit") else ""
-    moved = provenance.get("checkout_at_end", {}).get("git_commit")
-    if moved:
-        commit += f"; the checkout moved to {moved[:10]} during the run, the stages ran the code they started with"
+    at_end = provenance.get("checkout_at_end", {})
+    if at_end.get("git_commit") and at_end["git_commit"] != code.get("git_commit"):
+        commit += f"; the checkout moved to {at_end['git_commit'][:10]} during the run, the stages ran the code they started with"
+    elif at_end.get("git_dirty") and not code.get("git_dirty"):
+        commit += "; the checkout had uncommitted changes by the end of the run, the stages ran the code they started with"
     # A resumed run keeps the stages done earlier: say which code and threads each ran with.
     ran = [(s.get("code", {}).get("git_commit", "")[:10], s["config"].get("threads")) for s in provenance["stages"]]
     if len(set(ran)) > 1:

@@ -339,6 +339,22 @@ def test_a_resumed_runs_card_says_which_code_each_stage_ran(quick_runs, tmp_path
     assert "  1. `repairer` (train-repairer" in text and "  5. `gap-steps` (choose-gap-steps" in text
 
 
+@pytest.mark.parametrize("moved", [False, True])
+def test_a_card_says_how_the_checkout_changed_during_the_run(quick_runs, tmp_path, moved):
+    from posefix.cards import training_section
+
+    final = final_copy(quick_runs, "h36m17-repairer", tmp_path)
+    provenance = json.loads((final / "provenance.json").read_text())
+    started = {**provenance["code"], "git_dirty": False}
+    provenance["code"] = started
+    provenance["checkout_at_end"] = {**started, "git_dirty": True, **({"git_commit": "e" * 40} if moved else {})}
+    (final / "provenance.json").write_text(json.dumps(provenance))
+    text = training_section(final, json.loads((final / "config.json").read_text()))
+    assert ("the checkout moved to eeeeeeeeee during the run" in text) == moved
+    assert ("the checkout had uncommitted changes by the end of the run" in text) != moved
+    assert "(uncommitted changes)" not in text
+
+
 def test_tcd_card_keeps_its_own_rows_and_not_the_refiners_ablations(quick_runs, tmp_path):
     final = final_copy(quick_runs, "h36m22-tcd", tmp_path)
 
