@@ -244,6 +244,23 @@ def test_forecaster_training_learns_to_continue_constant_velocity(options):
     assert error < 0.5 * holding, (float(error), float(holding))
 
 
+def test_a_forecaster_reading_the_poses_starts_as_zero_velocity_learns_and_keeps_the_setting(tmp_path):
+    from posefix.models.forecaster import ForecasterConfig, MLPForecaster, train_forecaster
+
+    rng = np.random.default_rng(0)
+    config = ForecasterConfig(width=64, depth=1, pose_input=True)
+    test = torch.from_numpy(_constant_velocity_windows(rng, 32, 75))
+    untrained = MLPForecaster(config).predict(test[:, :50], 25)
+    assert torch.equal(untrained, test[:, 49:50].expand(-1, 25, -1, -1))
+    model = train_forecaster(_constant_velocity_windows(rng, 256, 79), config, iterations=300, lr=3e-3)
+    error = torch.linalg.norm(model.predict(test[:, :50], 25) - test[:, 50:], dim=-1).mean()
+    holding = torch.linalg.norm(untrained - test[:, 50:], dim=-1).mean()
+    assert error < 0.5 * holding, (float(error), float(holding))
+    loaded = MLPForecaster.from_pretrained(model.save_pretrained(tmp_path / "m"))
+    assert loaded.config.pose_input
+    torch.testing.assert_close(loaded.predict(test[:, :50], 25), model.predict(test[:, :50], 25), atol=1.0, rtol=0)  # half-precision weights
+
+
 def test_forecaster_training_refuses_windows_shorter_than_observed_and_future():
     from posefix.models.forecaster import ForecasterConfig, train_forecaster
 

@@ -50,6 +50,9 @@ class ForecasterConfig(BaseModel):
     scale_mm: float = Field(100.0, description="offsets are divided by this before the network")
     mirror_average: bool = Field(False, description="forecast the observation and its mirror image (left and right "
                                  "swapped) and average the two (the mirrored one mirrored back)")
+    pose_input: bool = Field(False, description="the network reads the observed poses themselves, not their offsets "
+                             "from the last frame: the first DCT coefficient then carries the mean pose as well, so "
+                             "the network knows where the limbs are, not only how they moved")
     weights_sha256: str | None = None
     training: dict = Field(default_factory=dict)
 
@@ -77,9 +80,9 @@ class DCTMLPNetwork(nn.Module):
         nn.init.zeros_(self.head.weight)
         nn.init.zeros_(self.head.bias)
 
-    def forward(self, offsets: torch.Tensor) -> torch.Tensor:
-        """offsets (B, O, F) from the last frame -> future offsets (B, H, F)."""
-        coefficients = self.dct @ offsets
+    def forward(self, inputs: torch.Tensor) -> torch.Tensor:
+        """offsets (B, O, F) from the last frame (with ``pose_input``, the poses) -> future offsets (B, H, F)."""
+        coefficients = self.dct @ inputs
         return self.head(self.blocks(coefficients).transpose(1, 2)).transpose(1, 2)
 
 
@@ -119,8 +122,8 @@ class MLPForecaster(PretrainedModel, kind="forecaster", config=ForecasterConfig)
         """(B, O, J, 3) mm -> (B, future, J, 3) mm, differentiable (for training)."""
         b, o, j, _ = observed.shape
         last = observed[:, -1:]
-        offsets = ((observed - last) / self.config.scale_mm).reshape(b, o, j * 3)
-        future = self.network(offsets).reshape(b, -1, j, 3) * self.config.scale_mm
+        inputs = ((observed if self.config.pose_input else observed - last) / self.config.scale_mm).reshape(b, o, j * 3)
+        future = self.network(inputs).reshape(b, -1, j, 3) * self.config.scale_mm
         return last + future
 
     def predict(self, observed: torch.Tensor, horizon: int) -> torch.Tensor:

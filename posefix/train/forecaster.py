@@ -42,6 +42,8 @@ class TrainForecasterConfig(BaseModel):
     time_reversed: bool = Field(False, description="play each training window backward with probability 1/2")
     mirror_average: bool = Field(False, description="the model averages its forecast with that of the mirrored "
                                  "observation (an inference setting; the validation that chooses the step count uses it)")
+    pose_input: bool = Field(False, description="the network also reads the observed poses, not only their offsets "
+                             "from the last frame")
     held_out: list[str] = Field([], description="train-split files left out of training (e.g. walking/walking_5), so that "
                                 "steps fitted after it on those files (a Refiner's blend and gate) see motion it has not fitted")
     check_every: int = Field(0, ge=0, description="score the weights on the validation split every this many steps and "
@@ -61,7 +63,7 @@ def run(config: TrainForecasterConfig, progress: bool = True) -> Path:
                                stride=config.stride,
                                phases=config.phases, speeds=config.speeds, skeleton=config.skeleton, held_out=config.held_out)
     model_config = ForecasterConfig(skeleton=config.skeleton, width=config.width, depth=config.depth, future=config.future,
-                                    mirror_average=config.mirror_average)
+                                    mirror_average=config.mirror_average, pose_input=config.pose_input)
     validation, described, checks = None, None, []
     if config.check_every:
         found = validation_sequences(config.data, config.skeleton, model_config.fps, config.held_out)
