@@ -42,8 +42,8 @@ class TrainForecasterConfig(BaseModel):
     time_reversed: bool = Field(False, description="play each training window backward with probability 1/2")
     mirror_average: bool = Field(False, description="the model averages its forecast with that of the mirrored "
                                  "observation (an inference setting; the validation that chooses the step count uses it)")
-    pose_input: bool = Field(False, description="the network also reads the observed poses, not only their offsets "
-                             "from the last frame")
+    pose_input: bool = Field(False, description="the network reads the observed poses themselves, not their offsets "
+                             "from the last frame (ForecasterConfig.pose_input)")
     held_out: list[str] = Field([], description="train-split files left out of training (e.g. walking/walking_5), so that "
                                 "steps fitted after it on those files (a Refiner's blend and gate) see motion it has not fitted")
     check_every: int = Field(0, ge=0, description="score the weights on the validation split every this many steps and "
