@@ -231,12 +231,18 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         """A copy that skips one inference step (same network and end correction): what the step buys."""
         if step not in INFERENCE_STEPS and step not in RUNTIME_STEPS:
             raise PosefixInputError(f"unknown inference step {step!r}; choose from {', '.join([*RUNTIME_STEPS, *INFERENCE_STEPS])}")
-        copy = Repairer(self.config.model_copy(update={"inference": [s for s in self.config.inference if s != step]}),
-                        self.network)
-        copy.end_correction = self.end_correction
+        copy = self.with_config(inference=[s for s in self.config.inference if s != step])
         copy.body_frame = self.body_frame and step != BODY_FRAME_STEP
         copy.temporal_smoothing = self.temporal_smoothing and step != SMOOTHING_STEP
         copy.rigid_sweeps = self.rigid_sweeps
+        return copy
+
+    def with_config(self, **update) -> Repairer:
+        """A copy with these config fields replaced: the same network and, unless ``end_correction`` is replaced,
+        the same fitted end correction (its weights are not in the config)."""
+        copy = Repairer(self.config.model_copy(update=update), self.network)
+        if "end_correction" not in update:
+            copy.end_correction = self.end_correction
         return copy
 
     def with_rigid_sweeps(self, sweeps: int) -> Repairer:

@@ -117,8 +117,7 @@ def calibrate_uncertainty(config: CalibrateUncertaintyConfig, *, progress: bool 
         torch.set_num_threads(config.threads)
     check_patterns(config.patterns)
     model = Repairer.from_pretrained(config.model)
-    raw = Repairer(model.config.model_copy(update={"uncertainty": None}), model.network)
-    raw.end_correction = model.end_correction
+    raw = model.with_config(uncertainty=None)
     clean, where = validation_windows(model, config.data, config.stride)
     per_pattern = {}
     bar = TrainingProgress(len(config.patterns), enabled=progress, unit=" mm", quantity="r-ADE",

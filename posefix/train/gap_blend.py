@@ -148,8 +148,5 @@ def fit_gap_blend(config: FitGapBlendConfig, *, progress: bool = True) -> Path:
     }
     fitted = GapBlendConfig(span_seconds=config.span_seconds, shares=shares.reshape(joints, 2, len(edges)).round(3).tolist())
     inference = [step for step in INFERENCE_STEPS if step in source.config.inference or step == BLEND_STEP]
-    model = Repairer(source.config.model_copy(update={
-        "gap_blend": fitted, "inference": inference, "training": dict(source.config.training, gap_blend=record)}),
-        source.network)
-    model.end_correction = source.end_correction
+    model = source.with_config(gap_blend=fitted, inference=inference, training=dict(source.config.training, gap_blend=record))
     return model.save_pretrained(Path(config.out))

@@ -66,8 +66,6 @@ def choose_gap_steps(config: ChooseGapStepsConfig, progress: bool = True) -> Pat
         print(f"gap steps on {described}: mean r-ADE {mean['repairer']:.2f} mm; "
               + ", ".join(f"without {s} {mean[f'without {s}']:.2f}" for s in steps)
               + f"; dropped: {', '.join(dropped) or 'none'}")
-    model = Repairer(source.config.model_copy(update={
-        "inference": [step for step in source.config.inference if step not in dropped],
-        "training": dict(source.config.training, gap_steps=record)}), source.network)
-    model.end_correction = source.end_correction
+    model = source.with_config(inference=[step for step in source.config.inference if step not in dropped],
+                               training=dict(source.config.training, gap_steps=record))
     return model.save_pretrained(Path(config.out))
