@@ -328,7 +328,8 @@ def _describe(config: dict) -> str:
     """What a forecasting model is, from its config."""
     where = f"the `{config['skeleton']}` skeleton at {config['fps']:g} fps"
     if config["kind"] == "forecaster":
-        return (f"A small forecaster for {where}: the last {config['observed']} frames, relative to the last one, go to "
+        read = "the poses themselves" if config.get("pose_input") else "relative to the last one"
+        return (f"A small forecaster for {where}: the last {config['observed']} frames, {read}, go to "
                 f"the DCT domain; {config['depth']} residual blocks mix along coefficients and joint features (width "
                 f"{config['width']}); a linear head gives {config['future']} future frames as offsets from the last pose "
                 "(longer horizons are autoregressive)"
