@@ -119,6 +119,31 @@ def test_a_horizon_blend_keeps_its_share_of_the_correction_at_each_future_frame(
         refiner.without("rigid-projection")
 
 
+def test_a_copy_without_a_fitted_step_reuses_the_draw_of_the_model_it_came_from(tiny_refiner, windows, monkeypatch):
+    refiner = Refiner.from_pretrained(tiny_refiner)
+    obs, forecast = windows[:, :50], np.repeat(windows[:, 49:50], 50, axis=1)
+    blended = Refiner(refiner.config.model_copy(update={"horizon_blend": np.linspace(0.0, 1.0, 25).tolist()}), refiner.network)
+    # What the copy draws on its own: from a model that has refined nothing yet.
+    expected = {h: Refiner(blended.config, blended.network).without("horizon-blend").refine(obs, forecast[:, :h], seed=3)
+                for h in (25, 50)}
+    calls = []
+    sample = Refiner._sample
+    monkeypatch.setattr(Refiner, "_sample", lambda self, *a: calls.append(1) or sample(self, *a))
+    blended.refine(obs, forecast[:, :25], seed=3)
+    reused = blended.without("horizon-blend").refine(obs, forecast[:, :25], seed=3)
+    assert len(calls) == 1  # the network ran once for both
+    np.testing.assert_array_equal(reused.samples, expected[25].samples)
+    # Over two chunks only the last draw is kept, and the second chunk reads a context the blend changed: the copy
+    # draws both anew, as a fresh one would.
+    blended.refine(obs, forecast, seed=3)
+    np.testing.assert_array_equal(blended.without("horizon-blend").refine(obs, forecast, seed=3).samples, expected[50].samples)
+    assert len(calls) == 1 + 2 + 2
+    # Another seed draws anew, and so does the model itself, whose weights may have changed in between.
+    blended.without("horizon-blend").refine(obs, forecast[:, :25], seed=4)
+    blended.refine(obs, forecast[:, :25], seed=4)
+    assert len(calls) == 5 + 1 + 1
+
+
 def test_a_tcd_gate_moves_a_forecast_the_refiner_corrects_most_to_tcds(tiny_refiner, tiny_tcd_folder, windows, monkeypatch):
     from posefix.hub import sha256_of
     from posefix.models.refiner import TCDGate, correction_size

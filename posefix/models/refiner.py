@@ -145,6 +145,8 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
         self.gate = config.tcd_gate is not None
         self._tcd = None
         self._tcd_forecast: dict = {}  # the gate's last TCD forecast, shared with the copies without() makes
+        self._last_sample: dict = {}  # the network's last seeded correction, held until the next call and shared likewise
+        self._reuses_sample = False  # only the copies read it: the model itself may be trained on in between
 
     def active_steps(self) -> list[str]:
         """The fitted inference steps this Refiner runs, in order."""
@@ -160,7 +162,7 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
             raise PosefixInputError(f"unknown inference step {step!r}; the Refiner has {BLEND_STEP} and {GATE_STEP}")
         copy = Refiner(self.config, self.network)
         copy.blend, copy.gate, copy._tcd = self.blend and step != BLEND_STEP, self.gate and step != GATE_STEP, self._tcd
-        copy._tcd_forecast = self._tcd_forecast
+        copy._tcd_forecast, copy._last_sample, copy._reuses_sample = self._tcd_forecast, self._last_sample, True
         return copy
 
     def gate_tcd(self):
@@ -219,6 +221,22 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
         residual = sampler.sample(lambda x_t, t: self.predict_clean(x_t, t, guess, mask, confidence), x, generator)
         return (self._scale * residual)[:, self.config.observed:].numpy().reshape((samples,) + forecast.shape)
 
+    def _sample_once(self, observed: np.ndarray, forecast: np.ndarray, strength, steps, samples, generator) -> np.ndarray:
+        """``_sample``, or, in a copy from ``without``, the last result of the model it came from for the same inputs,
+        settings and generator state (the generator then left as that call left it): the copy refining the same
+        forecast with the same seed draws what the full model drew, so what a fitted step buys costs no second pass
+        of the network."""
+        if generator is None:
+            return self._sample(observed, forecast, strength, steps, samples, generator)
+        digest = hashlib.sha256(observed.tobytes() + forecast.tobytes() + generator.get_state().numpy().tobytes())
+        key = (digest.hexdigest(), observed.shape, forecast.shape, strength, steps, samples)
+        if self._reuses_sample and self._last_sample.get("key") == key:
+            generator.set_state(self._last_sample["state"])
+            return self._last_sample["correction"]
+        correction = self._sample(observed, forecast, strength, steps, samples, generator)
+        self._last_sample.update(key=key, correction=correction, state=generator.get_state())
+        return correction
+
     # --- public API ---
     def refine(self, observed, forecast, *, fps: float | None = None, seed: int | None = None,
                strength: float | None = None, steps: int | None = None, samples: int | None = None,
@@ -243,8 +261,8 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
         for begin in range(0, fut.shape[1], self.config.future):
             chunk = fut[:, begin:begin + self.config.future]
             padded = _last_frames(chunk[:, ::-1], self.config.future)[:, ::-1]  # a short last chunk is held
-            correction = self._sample(np.ascontiguousarray(context), np.ascontiguousarray(padded), strength, steps,
-                                      samples, generator)[:, :, : chunk.shape[1]]
+            correction = self._sample_once(np.ascontiguousarray(context), np.ascontiguousarray(padded), strength, steps,
+                                           samples, generator)[:, :, : chunk.shape[1]]
             if self.gate:  # the gate reads the whole correction's size
                 sizes.append(correction_size(chunk, chunk + correction.mean(axis=0)))
             draws = chunk[None] + correction * blend[: chunk.shape[1], None, None]
