@@ -234,7 +234,8 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
             generator.set_state(self._last_sample["state"])
             return self._last_sample["correction"]
         correction = self._sample(observed, forecast, strength, steps, samples, generator)
-        self._last_sample.update(key=key, correction=correction, state=generator.get_state())
+        if not self._reuses_sample and self.active_steps():  # kept only where a copy without a step can differ
+            self._last_sample.update(key=key, correction=correction, state=generator.get_state())
         return correction
 
     # --- public API ---
