@@ -226,7 +226,8 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
         settings and generator state (the generator then left as that call left it): the copy refining the same
         forecast with the same seed draws what the full model drew, so what a fitted step buys costs no second pass
         of the network."""
-        if generator is None:
+        keeps = not self._reuses_sample and bool(self.active_steps())  # kept only where a copy without a step can differ
+        if generator is None or not (keeps or self._reuses_sample):
             return self._sample(observed, forecast, strength, steps, samples, generator)
         digest = hashlib.sha256(observed.tobytes() + forecast.tobytes() + generator.get_state().numpy().tobytes())
         key = (digest.hexdigest(), observed.shape, forecast.shape, strength, steps, samples)
@@ -234,7 +235,7 @@ class Refiner(ConditionalDenoiser, RefineStage, PretrainedModel, kind="refiner",
             generator.set_state(self._last_sample["state"])
             return self._last_sample["correction"]
         correction = self._sample(observed, forecast, strength, steps, samples, generator)
-        if not self._reuses_sample and self.active_steps():  # kept only where a copy without a step can differ
+        if keeps:
             self._last_sample.update(key=key, correction=correction, state=generator.get_state())
         return correction
 
