@@ -3,10 +3,10 @@
 In the spirit of siMLPe (a clean-room design): the observed frames, relative to
 the last one (with ``pose_input``, the poses themselves), go to the DCT domain;
 blocks mix along the coefficient axis and along the joint features; a final
-linear map gives the future frames as
-offsets from the last observed pose (with ``mirror_average``, averaged with the
-mirror image of the forecast of the mirrored observation). An untrained network predicts zero
-offsets, i.e. it starts as Zero-Velocity. Trained on clean windows only, it
+linear map gives the future frames as offsets from the last observed pose (with
+``mirror_average``, averaged with the mirror image of the forecast of the
+mirrored observation). An untrained network predicts zero offsets, i.e. it
+starts as Zero-Velocity. Trained on clean windows only, it
 stands in for a typical frozen model in the benchmark and examples.
 """
 
