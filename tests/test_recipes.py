@@ -262,12 +262,12 @@ def test_forecaster_card_is_written_from_provenance_and_forecast_records(quick_r
     assert "| tcd |" not in card and "repairer + zero-velocity" not in card and "ms/window" not in card
     assert "posefix train --recipe h36m22-mlp" in card and "- Trained on clean windows only." in card
     assert "## Data licence" in card and "Human3.6M" in card
-    # What the network reads is said from the config.
-    assert "the last 50 frames, relative to the last one, go to the DCT domain" in card
+    # What the network reads is said from the config (the recipe's model reads the poses).
+    assert "the last 50 frames, the poses themselves, go to the DCT domain" in card
     config = json.loads((final / "config.json").read_text())
-    (final / "config.json").write_text(json.dumps({**config, "pose_input": True}))
+    (final / "config.json").write_text(json.dumps({**config, "pose_input": False}))
     CliRunner().invoke(app, ["card", str(final), "--forecast", str(tmp_path / "forecast.json")])
-    assert "the last 50 frames, the poses themselves, go to the DCT domain" in (final / "CARD.md").read_text()
+    assert "the last 50 frames, relative to the last one, go to the DCT domain" in (final / "CARD.md").read_text()
 
 
 def test_refiner_card_sets_each_predictor_beside_its_refined_rows(quick_runs, tmp_path):
