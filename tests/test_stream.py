@@ -11,7 +11,9 @@ import torch
 from posefix import Repairer, Stream
 from posefix.adapters import ZeroVelocity
 from posefix.baselines import LinearInterpolation
+from posefix.bench.repair import corrupt_windows
 from posefix.errors import PosefixInputError
+from posefix.metrics import joint_errors
 
 
 @pytest.fixture(scope="module")
@@ -135,3 +137,9 @@ def test_the_stream_benchmark_times_the_stream_settings_beside_the_stage_as_give
     # Both play the same frames; the offline repair they are set beside is the same.
     assert by[("stream (1 sample)", "offline r-ADE, same frames (mm)")] == by[("stream (1 sample), offline settings",
                                                                               "offline r-ADE, same frames (mm)")]
+    # These windows fill the stream only at their last frame: there the stream as given repairs the whole window.
+    observed, mask = corrupt_windows(clean, "leg-arm", "cmu25", 0)
+    last = [joint_errors(repairer.repair(observed[w], mask[w], samples=1, seed=0).positions[-1], clean[w, -1])[~mask[w, -1]]
+            for w in range(len(clean))]
+    assert by[("stream (1 sample), offline settings", "newest-frame r-ADE, full window held (mm)")] == pytest.approx(
+        np.concatenate(last).mean(), rel=1e-5)

@@ -20,7 +20,9 @@ STREAM_PATTERNS = ("random-joints-0.2", "leg-arm", "missing-frames", "estimator"
 def run_stream_bench(windows: WindowSet, repairer, *, patterns=STREAM_PATTERNS, every: int = 10, samples: int = 1,
                      threads: int = 2, seed: int = 0, on_progress=None) -> list[Record]:
     """Every ``every``-th window is played frame by frame (its first frames warm the stream up like any other), with
-    the stream's settings (``RepairStage.for_stream``) and, beside them, with the stage as given (what they buy)."""
+    the stream's settings (``RepairStage.for_stream``) and, beside them, with the stage as given (what they buy).
+    The newest frame's error is given over every frame and, apart, over the frames pushed once the stream holds a
+    full window (what a stream that has run a while returns; in windows as long as the stream's, only the last)."""
     torch.set_num_threads(threads)
     clean = windows.windows[::every]
     records = []
@@ -30,7 +32,7 @@ def run_stream_bench(windows: WindowSet, repairer, *, patterns=STREAM_PATTERNS, 
         observed, mask = corrupt_windows(clean, pattern, windows.skeleton, seed)
         offline = repairer.repair(observed, mask, fps=windows.fps, samples=samples, seed=seed).positions
         for method, stream_settings in ((name, True), (f"{name}, offline settings", False)):
-            latencies, live_errors, offline_errors, apart = [], [], [], []
+            latencies, live_errors, offline_errors, apart, full_window = [], [], [], [], []
             for w in range(len(clean)):
                 stream = Stream(repairer, fps=windows.fps, samples=samples, seed=seed, stream_settings=stream_settings)
                 for t in range(clean.shape[1]):
@@ -42,11 +44,16 @@ def run_stream_bench(windows: WindowSet, repairer, *, patterns=STREAM_PATTERNS, 
                         live_errors.append(joint_errors(frame.position, clean[w, t])[missing])
                         offline_errors.append(joint_errors(offline[w, t], clean[w, t])[missing])
                         apart.append(joint_errors(frame.position, offline[w, t])[missing])
+                        if t + 1 >= stream.window:
+                            full_window.append(live_errors[-1])
             ms = np.array(latencies) * 1000
-            for metric, value in (("ms per frame (median)", np.median(ms)), ("ms per frame (95th percentile)", np.percentile(ms, 95)),
-                                  ("newest-frame r-ADE (mm)", np.concatenate(live_errors).mean()),
-                                  ("offline r-ADE, same frames (mm)", np.concatenate(offline_errors).mean()),
-                                  ("newest frame to offline repair (mm)", np.concatenate(apart).mean())):
+            metrics = [("ms per frame (median)", np.median(ms)), ("ms per frame (95th percentile)", np.percentile(ms, 95)),
+                       ("newest-frame r-ADE (mm)", np.concatenate(live_errors).mean())]
+            if full_window:  # windows shorter than the stream's never fill it
+                metrics.append(("newest-frame r-ADE, full window held (mm)", np.concatenate(full_window).mean()))
+            metrics += [("offline r-ADE, same frames (mm)", np.concatenate(offline_errors).mean()),
+                        ("newest frame to offline repair (mm)", np.concatenate(apart).mean())]
+            for metric, value in metrics:
                 records.append(Record(method, pattern, metric, float(value), seconds=float(ms.sum() / 1000), **common))
         if on_progress:
             on_progress()
