@@ -586,14 +586,15 @@ def bench(
     console.print(f"{protocol}: {len(windows.windows)} test windows{' (quick subset)' if quick else ''}{actions}")
     with Progress(console=err_console, transient=True) as progress:
         if task == Task.stream:
-            from posefix.bench.stream import STREAM_PATTERNS, run_stream_bench
+            from posefix.bench.stream import QUICK_WINDOWS, STREAM_PATTERNS, run_stream_bench
 
             if repairer is None:
                 raise PosefixInputError("--task stream plays a Repairer frame by frame; pass --model")
             chosen = patterns if corruption else list(STREAM_PATTERNS)
             bar = progress.add_task("stream", total=len(chosen))
             # One sample a frame, the Stream's default: the latency a live loop gets.
-            records = run_stream_bench(windows, repairer, patterns=chosen, every=2 if quick else 10, seed=seed,
+            every = max(1, len(windows.windows) // QUICK_WINDOWS) if quick else 10
+            records = run_stream_bench(windows, repairer, patterns=chosen, every=every, seed=seed,
                                        samples=1, on_progress=lambda: progress.advance(bar))
             tables = [report.pivot_table([r for r in records if r.method == method], f"live repair, frame by frame: {method} "
                                          "(posefix.Stream, batch 1, 2 threads)", rows="corruption", columns="metric")

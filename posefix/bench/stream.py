@@ -15,6 +15,8 @@ from posefix.metrics import joint_errors
 from posefix.stream import Stream
 
 STREAM_PATTERNS = ("random-joints-0.2", "leg-arm", "missing-frames", "estimator")
+# Windows a quick run plays (every frame of each, twice a pattern): minutes, whatever the protocol.
+QUICK_WINDOWS = 40
 
 
 def run_stream_bench(windows: WindowSet, repairer, *, patterns=STREAM_PATTERNS, every: int = 10, samples: int = 1,
