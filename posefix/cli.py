@@ -528,7 +528,9 @@ def bench(
     samples: int = typer.Option(5, help="Repairer samples: deployable = their mean; the oracle row picks the best."),
     steps: Optional[int] = typer.Option(None, help="Repairer sampler steps (default: the model's)."),
     json_path: Optional[Path] = typer.Option(None, "--json", help="Also write every record as JSON here."),
-    quick: bool = typer.Option(False, "--quick", help="Every 5th window only: a smoke test in under a minute."),
+    quick: bool = typer.Option(False, "--quick", help="A subset of the windows for a quicker check (every 5th CMU "
+                               "window, every 4th Human3.6M one; about 40 of those with --task stream), not the "
+                               "protocol's figures."),
     seed: int = typer.Option(0, min=0, max=SEED_MAX, help="Seed of the corruptions."),
     length: list[int] = typer.Option([1000, 10000, 100000], min=2, help="With --task long: frames of the repaired sequence; "
                                      "repeat the option (1000000 took 24 minutes on 2 busy cores)."),
