@@ -804,7 +804,8 @@ def train_repairer_command(
     resume: bool = typer.Option(False, "--resume", help="Continue from OUT/checkpoint.safetensors."),
     threads: Optional[int] = typer.Option(None, help="Torch threads (default: torch's choice)."),
     precision: str = typer.Option("float32", help="Arithmetic of the training forward pass: float32, or bfloat16 "
-                                  "(autocast; about half the time a step on CPUs with AMX/AVX512-BF16 and on GPUs)."),
+                                  "(autocast; about half the time a step on CPUs with AMX/AVX512-BF16 and on GPUs; elsewhere "
+                                  "the run falls back to float32 and records it)."),
     network: str = typer.Option("mixer", help="Denoiser design: mixer (joint tokens) or frames (frame tokens, attention)."),
     stride: int = typer.Option(2, help="Frames between training windows."),
     phase: list[float] = typer.Option([0.0, 0.2, 0.4, 0.6, 0.8], help="Resampling phase offsets (augmentation); repeat the option."),

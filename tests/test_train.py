@@ -3,6 +3,7 @@
 import os
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -332,11 +333,12 @@ def test_a_mirror_averaged_forecaster_forecasts_the_mirror_image_of_a_mirrored_o
     assert rows["mlp"] != pytest.approx(alone["mlp"], rel=1e-6)
 
 
-def test_bfloat16_training_computes_the_float32_loss_and_keeps_float32_weights(tmp_path, data_root):
+def test_bfloat16_training_computes_the_float32_loss_and_keeps_float32_weights(tmp_path, data_root, monkeypatch):
     from posefix.diffusion import CosineSchedule
     from posefix.train.repairer import loss_on_batch
     from posefix.train.windows import repair_batch, training_windows
 
+    monkeypatch.setattr("posefix.train.loop.native_bfloat16", lambda device_type: True)
     config = TrainConfig(data=str(data_root), out=str(tmp_path / "run"), precision="bfloat16", **TINY)
     model = Repairer.from_pretrained(train_repairer(config, progress=False))
     assert model.config.training["precision"] == "bfloat16"
@@ -351,6 +353,34 @@ def test_bfloat16_training_computes_the_float32_loss_and_keeps_float32_weights(t
     assert losses[1] == pytest.approx(losses[0], rel=0.02)
     with pytest.raises(ValueError, match="precision"):
         TrainConfig(precision="float16")
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_bfloat16_runs_only_where_the_hardware_has_it_and_the_record_says_what_ran(tmp_path, data_root, monkeypatch, native):
+    from posefix.train.loop import LoopConfig, fit
+
+    monkeypatch.setattr("posefix.train.loop.native_bfloat16", lambda device_type: native)
+    network = torch.nn.Linear(3, 1)
+    autocast_seen = []
+
+    def loss_fn(model, rng, generator):
+        autocast_seen.append(torch.is_autocast_enabled("cpu"))
+        return model(torch.ones(2, 3)).pow(2).mean()
+
+    settings = LoopConfig(out=str(tmp_path / "loop"), iterations=2, warmup=1, precision="bfloat16", log_every=1)
+    if native:
+        fit(network, loss_fn, settings, tmp_path / "loop", progress=False)
+    else:
+        with pytest.warns(UserWarning, match="training in float32"):
+            fit(network, loss_fn, settings, tmp_path / "loop", progress=False)
+    assert autocast_seen == [native, native]
+
+    config = TrainConfig(data=str(data_root), out=str(tmp_path / "run"), precision="bfloat16", **TINY)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = Repairer.from_pretrained(train_repairer(config, progress=False))
+    recorded = {k: v for k, v in model.config.training.items() if k.startswith("precision")}
+    assert recorded == ({"precision": "bfloat16"} if native else {"precision": "float32", "precision_requested": "bfloat16"})
 
 
 def test_forecaster_speeds_add_the_motion_played_at_other_paces_and_the_mirror_average_is_kept(tmp_path, data_root, monkeypatch):

@@ -8,8 +8,10 @@ import copy
 import hashlib
 import json
 import math
+import functools
 import os
 import time
+import warnings
 from pathlib import Path
 from typing import Callable, Literal
 
@@ -49,7 +51,31 @@ class LoopConfig(BaseModel):
     threads: PositiveInt | None = None
     precision: Literal["float32", "bfloat16"] = Field("float32", description="arithmetic of the forward pass in training "
                                                       "(autocast; the weights and their updates stay float32): bfloat16 "
-                                                      "halves a step on CPUs with AMX or AVX512-BF16 and on GPUs")
+                                                      "halves a step on CPUs with AMX or AVX512-BF16 and on GPUs; where the "
+                                                      "hardware has no bfloat16 arithmetic the run falls back to float32 "
+                                                      "(forward_precision)")
+
+
+@functools.cache
+def native_bfloat16(device_type: str) -> bool:
+    """Whether the hardware computes bfloat16 matrix products itself (CPU: AVX512-BF16 or AMX, through oneDNN)."""
+    if device_type == "cuda":
+        return torch.cuda.is_available() and torch.cuda.is_bf16_supported()
+    return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+
+
+def forward_precision(settings: LoopConfig) -> str:
+    """The precision a run's forward pass uses: bfloat16 only where the hardware has it. Emulated, a bfloat16 matrix
+    product on an AVX2-only CPU is about 60 times slower than float32, which would stretch an hour's recipe into days."""
+    if settings.precision == "bfloat16" and not native_bfloat16(torch.device(settings.device).type):
+        return "float32"
+    return settings.precision
+
+
+def precision_record(settings: LoopConfig) -> dict:
+    """The precision fields of a run's training record: what ran, and what was asked for where that differs."""
+    used = forward_precision(settings)
+    return {"precision": used} | ({"precision_requested": settings.precision} if used != settings.precision else {})
 
 
 def distributed() -> tuple[int, int]:
@@ -89,6 +115,11 @@ def fit(network: torch.nn.Module, loss_fn: LossFn, settings: LoopConfig, out: Pa
     rng = np.random.default_rng([settings.seed, rank, start_step])
     model = torch.nn.parallel.DistributedDataParallel(network) if world > 1 else network
     out.mkdir(parents=True, exist_ok=True)
+    precision = forward_precision(settings)
+    if precision != settings.precision and rank == 0:
+        warnings.warn(f"{settings.precision} was asked for, but this {settings.device} has no {settings.precision} arithmetic "
+                      f"(emulated it is tens of times slower): training in {precision}. The run's record says so.",
+                      stacklevel=2)
     bar = TrainingProgress(settings.iterations, start_step, progress and rank == 0)
     running = None
     for step in range(start_step, settings.iterations):
@@ -96,7 +127,7 @@ def fit(network: torch.nn.Module, loss_fn: LossFn, settings: LoopConfig, out: Pa
         lr = settings.lr * warm * 0.5 * (1 + math.cos(math.pi * step / settings.iterations))
         for group in optimizer.param_groups:
             group["lr"] = lr
-        with torch.autocast(torch.device(settings.device).type, dtype=torch.bfloat16, enabled=settings.precision == "bfloat16"):
+        with torch.autocast(torch.device(settings.device).type, dtype=torch.bfloat16, enabled=precision == "bfloat16"):
             loss = loss_fn(model, rng, generator)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()

@@ -22,7 +22,7 @@ from posefix.errors import PosefixInputError
 from posefix.io.dataset import dataset_of, find_root
 from posefix.models.repairer import Normalisation, Repairer, RepairerConfig
 from posefix.rigid import RigidLengths, find_rigid_lengths
-from posefix.train.loop import LoopConfig, distributed, fit, training_device
+from posefix.train.loop import LoopConfig, distributed, fit, precision_record, training_device
 from posefix.train.windows import (TRAIN_PATTERNS, augment, balanced_weights, check_train_patterns, occluded_limbs, repair_batch,
                                    training_windows)
 
@@ -206,7 +206,7 @@ def train_repairer(config: TrainConfig, *, resume: bool = False, progress: bool 
             "data": f"{dataset_of(config.skeleton).title} train split (25 fps, {config.skeleton})",
             "iterations": config.iterations, "batch_size": config.batch_size * world, "processes": world,
             "wall_time_s": round(elapsed, 1), "machine": f"{platform.machine()}, {torch.get_num_threads()} threads, {device}",
-            "seed": config.seed, "precision": config.precision, "initialised_from": config.init, "end_weight": config.end_weight,
+            "seed": config.seed, **precision_record(config), "initialised_from": config.init, "end_weight": config.end_weight,
             "velocity_weight": config.velocity_weight,
             "min_step": config.min_step, "patterns": list(config.patterns), "speeds": list(config.speeds),
             "held_out": list(config.held_out),
