@@ -54,6 +54,15 @@ def _mix(patterns: list[str]) -> str:
     return ", ".join(f"{p} {patterns.count(p)} in {len(patterns)}" for p in dict.fromkeys(patterns))
 
 
+def _cpu_text(machine: dict) -> str:
+    """The CPU's name and vector units, as far as the run recorded them (older runs recorded neither)."""
+    known = [machine.get("processor"), machine.get("cpu_capability")]
+    if machine.get("native_bfloat16") is not None:
+        known.append("bfloat16 arithmetic" if machine["native_bfloat16"] else "no bfloat16 arithmetic")
+    known = [k for k in known if k]
+    return f" ({', '.join(known)})" if known else ""
+
+
 def training_section(folder: Path, config: dict) -> str:
     """The card's training section from provenance.json: the one command, every stage, times, data, code."""
     provenance = json.loads((folder / PROVENANCE).read_text())
@@ -92,7 +101,7 @@ def training_section(folder: Path, config: dict) -> str:
   (recipe sha256 `{provenance['recipe_sha256'][:16]}...`; every stage's resolved settings are in `provenance.json`)
 - stages:
 {stages}
-- wall time {provenance['wall_time_s'] / 60:.1f} min in all on {machine['machine']}, {machine['cpus']} CPUs,
+- wall time {provenance['wall_time_s'] / 60:.1f} min in all on {machine['machine']}{_cpu_text(machine)}, {machine['cpus']} CPUs,
   {machine['torch_threads']} torch thread{'s' if machine['torch_threads'] != 1 else ''} (torch {machine['torch']}, posefix {code['posefix']}{commit})
 - data: {dataset.title} {splits}, {len(files)} files (sha256 of each in `provenance.json`), {len(held_out)} train files
   held out of training for validation; test files never seen{parents}

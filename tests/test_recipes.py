@@ -122,6 +122,7 @@ def test_recipe_runs_end_to_end_and_records_provenance(name, request, quick_runs
         assert stage["config"]["out"].startswith(str(run / stage["name"]))
         assert stage["wall_time_s"] >= 0 and len(stage["weights_sha256"]) == 64
     assert provenance["code"]["posefix"] and provenance["machine"]["torch_threads"] == 1
+    assert isinstance(provenance["machine"]["native_bfloat16"], bool) and provenance["machine"]["cpu_capability"]
 
 
 def test_repairer_recipe_chains_its_stages(quick_runs):
@@ -223,7 +224,10 @@ def test_card_is_written_from_provenance_and_records(quick_runs, tmp_path):
     assert "| savitzky-golay (7, 2) (denoise) | 45.0 |" in card and "| repairer (denoise) | 3.2 |" in card
     assert "`posefix bench --protocol cmu25@25fps --task repair`, P1 test windows" in card
     assert "## Data licence" in card and "CMU Graphics Lab" in card
-    assert "## Sampler choice" in card and json.loads((final / "provenance.json").read_text())["weights_sha256"] in card
+    provenance = json.loads((final / "provenance.json").read_text())
+    assert "## Sampler choice" in card and provenance["weights_sha256"] in card
+    bfloat16 = "bfloat16 arithmetic" if provenance["machine"]["native_bfloat16"] else "no bfloat16 arithmetic"
+    assert f"{provenance['machine']['cpu_capability']}, {bfloat16})," in card  # the CPU the wall times belong to
     bare = tmp_path / "bare"
     bare.mkdir()
     result = CliRunner().invoke(app, ["card", str(bare), "--repair", str(tmp_path / "repair.json")])

@@ -117,8 +117,9 @@ def fit(network: torch.nn.Module, loss_fn: LossFn, settings: LoopConfig, out: Pa
     out.mkdir(parents=True, exist_ok=True)
     precision = forward_precision(settings)
     if precision != settings.precision and rank == 0:
-        warnings.warn(f"{settings.precision} was asked for, but this {settings.device} has no {settings.precision} arithmetic "
-                      f"(emulated it is tens of times slower): training in {precision}. The run's record says so.",
+        hardware = "CPU" if torch.device(settings.device).type == "cpu" else "GPU"
+        warnings.warn(f"{settings.precision} was asked for, but this {hardware} has no {settings.precision} arithmetic "
+                      f"(emulated, it is tens of times slower): training in {precision}. The run's record says so.",
                       stacklevel=2)
     bar = TrainingProgress(settings.iterations, start_step, progress and rank == 0)
     running = None

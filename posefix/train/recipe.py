@@ -32,6 +32,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from posefix.errors import PosefixInputError
 from posefix.hub import CONFIG, WEIGHTS, resolve, sha256_of
 from posefix.io.atomic import atomic_write
+from posefix.train.loop import native_bfloat16
 
 STATE = "recipe-state.json"
 PROVENANCE = "provenance.json"
@@ -230,10 +231,24 @@ def data_files(skeleton: str, data: str | None) -> dict:
     return out
 
 
+def cpu_model() -> str | None:
+    """The CPU's name (Linux reports it in /proc/cpuinfo, where ``platform.processor()`` is empty)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or None
+
+
 def machine_record(threads: int | None) -> dict:
+    """The machine a run's wall times belong to; whether its CPU has bfloat16 arithmetic decides the precision the
+    bfloat16 recipes train in (``posefix.train.loop.forward_precision``), and with it much of their time."""
     import os
 
-    return {"machine": platform.machine(), "processor": platform.processor() or None, "cpus": os.cpu_count(),
+    return {"machine": platform.machine(), "processor": cpu_model(), "cpus": os.cpu_count(),
+            "cpu_capability": torch.backends.cpu.get_cpu_capability(), "native_bfloat16": native_bfloat16("cpu"),
             "torch_threads": threads or torch.get_num_threads(), "torch": torch.__version__,
             "python": platform.python_version(), "cuda": torch.cuda.is_available()}
 
