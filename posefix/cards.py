@@ -31,10 +31,13 @@ def markdown_table(records: list[dict], rows: str, columns: str, fmt: str = "{:.
 
 
 # What a card says of each stage's task, from its resolved config.
-def _stage_summary(stage: dict) -> str:
+def _stage_summary(stage: dict, machine: dict) -> str:
     c = stage["config"]
     if stage["task"] == "train-repairer":
         net = f"`{c['network']}` network, depth {c['depth'] or 8}, width {c['width']}"
+        if c.get("precision") == "bfloat16":  # older runs did not record the CPU's bfloat16; they ran on one that had it
+            net += (", float32 forward pass (bfloat16 asked for; this CPU has no bfloat16 arithmetic)"
+                    if machine.get("native_bfloat16") is False else ", bfloat16 forward pass")
         start = f"from `{Path(c['init']).name}`" if c.get("init") else "from random weights"
         steps = f"diffusion steps {c['min_step']}-49" if c["min_step"] else "every diffusion step"
         return (f"{c['iterations']} steps at batch {c['batch_size']} {start}, {net}, lr {c['lr']:g} (warm-up {c['warmup']}, "
@@ -71,7 +74,7 @@ def training_section(folder: Path, config: dict) -> str:
     files = {name for listed in provenance["data"].values() for name in listed}
     held_out = {h for s in provenance["stages"] for h in s["config"].get("held_out") or []}
     overrides = f" with overrides {', '.join(provenance['overrides'])}" if provenance["overrides"] else ""
-    stages = "\n".join(f"  {i}. `{s['name']}` ({s['task']}, {s['wall_time_s'] / 60:.1f} min): {_stage_summary(s)}"
+    stages = "\n".join(f"  {i}. `{s['name']}` ({s['task']}, {s['wall_time_s'] / 60:.1f} min): {_stage_summary(s, machine)}"
                        for i, s in enumerate(provenance["stages"], 1))
     parents = "".join(f"\n- parent: `{name}`, weights sha256 `{sha}`" for name, sha in provenance["parents"].items())
     commit = f", commit {code['git_commit'][:10]}{' (uncommitted changes)' if code.get('git_dirty') else ''}" if code.get("git_commit") else ""

@@ -228,6 +228,8 @@ def test_card_is_written_from_provenance_and_records(quick_runs, tmp_path):
     assert "## Sampler choice" in card and provenance["weights_sha256"] in card
     bfloat16 = "bfloat16 arithmetic" if provenance["machine"]["native_bfloat16"] else "no bfloat16 arithmetic"
     assert f"{provenance['machine']['cpu_capability']}, {bfloat16})," in card  # the CPU the wall times belong to
+    native = provenance["machine"]["native_bfloat16"]  # the recipe asks for bfloat16: the card says what ran
+    assert ("width 32, bfloat16 forward pass" if native else "width 32, float32 forward pass (bfloat16 asked for") in card
     bare = tmp_path / "bare"
     bare.mkdir()
     result = CliRunner().invoke(app, ["card", str(bare), "--repair", str(tmp_path / "repair.json")])

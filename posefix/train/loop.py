@@ -5,10 +5,10 @@ parallelism under ``torchrun`` (gloo on CPU, NCCL on GPU; rank 0 writes)."""
 from __future__ import annotations
 
 import copy
+import functools
 import hashlib
 import json
 import math
-import functools
 import os
 import time
 import warnings
