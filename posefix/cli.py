@@ -547,7 +547,8 @@ def bench(
     corruption: Optional[list[str]] = typer.Option(None, help="With repair/forecast/pipeline: only this corruption "
                                                    "(repeat the option; default: every benchmark pattern, see `posefix corrupt "
                                                    "--help`; leg-arm-mirrored and "
-                                                   "structured-leg-mirrored hide the other side of the body)."),
+                                                   "structured-leg-mirrored hide the other side of the body). With "
+                                                   "forecast/pipeline, 'none' scores the clean input alone."),
 ):
     """Run the fixed benchmark and print its tables (baselines beside every method).
 
@@ -561,7 +562,8 @@ def bench(
     from posefix.bench.records import write_json
     from posefix.corrupt import NOISY_PATTERNS, PATTERNS, check_patterns
 
-    patterns = check_patterns(corruption) if corruption else list(PATTERNS)
+    clean_only = task in (Task.forecast, Task.pipeline) and corruption == ["none"]  # the clean rows are always scored
+    patterns = [] if clean_only else check_patterns(corruption) if corruption else list(PATTERNS)
     if task == Task.long:
         from posefix.bench.long import run_long_bench
 

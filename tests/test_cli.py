@@ -114,11 +114,14 @@ def test_bench_quick_repair_and_forecast(tmp_path):
     records = json.loads(json_path.read_text())
     assert {r["method"] for r in records} >= {"linear-interp", "pca"}
     assert all({"method", "corruption", "metric", "value", "n_windows", "seconds"} <= set(r) for r in records)
-    out = run("bench", "--task", "forecast", "--quick", "--model", "none", "--tcd", "none", "--corruption", "leg-arm")
+    out = run("bench", "--task", "forecast", "--quick", "--model", "none", "--tcd", "none", "--corruption", "none",
+              "--json", json_path)
     assert out.returncode == 0, out.stderr
     assert "zero-velocity" in out.stdout and "1000 ms" in out.stdout
     assert "zero-velocity + refiner" in out.stdout and "speed at batch 1" in out.stdout
     assert "without tcd-gate" not in out.stdout  # the Refiner's ablation rows come with --ablate
+    scored = {r["corruption"] for r in json.loads(json_path.read_text()) if r["kind"] == "deployable"}
+    assert scored == {"clean"}  # 'none': the clean input alone
 
 
 def test_bench_runs_only_the_chosen_corruptions_and_names_unknown_ones(tmp_path):
