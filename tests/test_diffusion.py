@@ -66,3 +66,35 @@ def test_the_frame_networks_attention_computes_multihead_attention():
     x = torch.randn(3, 25, 32)
     expected = block.attention(x, x, x, need_weights=False)[0]
     torch.testing.assert_close(block(x), expected, atol=1e-5, rtol=1e-4)
+
+
+def test_a_steps_modulations_are_kept_in_inference_and_remade_when_the_weights_change():
+    torch.manual_seed(0)
+    inputs, t = torch.randn(3, 50, 25, 8), torch.full((3,), 40)
+    for kind in ("mixer", "frames"):
+        network = build_network(NetworkConfig(kind=kind, width=32, depth=2, heads=4))
+        for parameter in network.parameters():  # trained-looking weights: the zero-initialised layers too
+            torch.nn.init.normal_(parameter, std=0.1)
+        original = {name: value.clone() for name, value in network.state_dict().items()}
+
+        def computed_afresh():  # with gradients on, nothing is kept
+            return network(inputs, t).detach()
+
+        expected = computed_afresh()
+        with torch.inference_mode():
+            first, again = network(inputs, t), network(inputs, t)
+        with torch.no_grad():  # kept under inference_mode, used outside it
+            outside = network(inputs, t)
+        torch.testing.assert_close(first, expected, atol=1e-5, rtol=1e-5)
+        assert torch.equal(first, again) and torch.equal(first, outside)
+        with torch.no_grad():
+            network.temporal[1].film.bias.add_(0.5)  # in place, as an optimiser step does
+            changed = network(inputs, t)
+        torch.testing.assert_close(changed, computed_afresh(), atol=1e-5, rtol=1e-5)
+        assert (changed - first).abs().max() > 1e-3
+        network.load_state_dict(original)
+        with torch.inference_mode():
+            torch.testing.assert_close(network(inputs, t), expected, atol=1e-5, rtol=1e-5)
+            mixed = torch.tensor([40, 40, 7])  # steps that differ across the batch: each element's own
+            torch.testing.assert_close(network(inputs, mixed)[:2], expected[:2], atol=1e-5, rtol=1e-5)
+            assert (network(inputs, mixed)[2] - expected[2]).abs().max() > 1e-3

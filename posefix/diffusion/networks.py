@@ -63,9 +63,46 @@ class _Modulated(nn.Module):
         nn.init.zeros_(self.film.bias)
         self.branch = branch
 
-    def forward(self, x: torch.Tensor, step: torch.Tensor) -> torch.Tensor:
+    def modulation(self, step: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(1 + scale, shift), each (B, 1, width), for the step embedding (B, STEP_DIM)."""
         scale, shift = self.film(step)[:, None].chunk(2, dim=-1)
-        return x + self.branch(self.norm(x) * (1 + scale) + shift)
+        return 1 + scale, shift
+
+    def forward(self, x: torch.Tensor, modulation: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:
+        gain, shift = modulation
+        return x + self.branch(self.norm(x) * gain + shift)
+
+
+class _StepModulated(nn.Module):
+    """A stack of ``temporal`` and ``spatial`` branches modulated by the diffusion step through ``step_mlp``.
+
+    Out of training (no gradient, no autocast) a step's modulations are computed once and kept: they depend on the
+    step and the weights only, and at batch 1 their two dozen small products are a tenth of a forward pass. A kept
+    entry is not used once a weight it was made from has changed in place (an optimiser step, a load)."""
+
+    temporal: nn.ModuleList
+    spatial: nn.ModuleList
+    step_mlp: nn.Module
+
+    def modulations(self, t: torch.Tensor) -> list:
+        """For each layer, the temporal and the spatial branch's (1 + scale, shift) at diffusion steps t (B,)."""
+        if torch.is_grad_enabled() or torch.is_autocast_enabled(t.device.type) or t.numel() == 0 or not bool((t == t[0]).all()):
+            return self._modulations(t)
+        weights = [*self.step_mlp.parameters()] + [p for branch in (*self.temporal, *self.spatial)
+                                                   for p in (branch.film.weight, branch.film.bias)]
+        if any(p.is_inference() for p in weights):  # made under inference_mode: no version counter to watch
+            return self._modulations(t)
+        key = (int(t[0]), t.device, tuple((p.data_ptr(), p._version) for p in weights))
+        cache = self.__dict__.setdefault("_modulation_cache", {})
+        if key not in cache:
+            if len(cache) >= 64:  # stale entries, or more steps than any sampler calls
+                cache.clear()
+            cache[key] = self._modulations(t[:1])  # (1, 1, width) each: broadcast over the batch
+        return cache[key]
+
+    def _modulations(self, t: torch.Tensor) -> list:
+        step = self.step_mlp(step_embedding(t, STEP_DIM))
+        return [(temporal.modulation(step), spatial.modulation(step)) for temporal, spatial in zip(self.temporal, self.spatial)]
 
 
 def _step_mlp() -> nn.Module:
@@ -95,7 +132,7 @@ class _JointMix(nn.Module):
         return self.mlp(x.transpose(1, 2)).transpose(1, 2)
 
 
-class MixerDenoiser(nn.Module):
+class MixerDenoiser(_StepModulated):
     def __init__(self, config: NetworkConfig):
         super().__init__()
         self.config = config
@@ -112,9 +149,8 @@ class MixerDenoiser(nn.Module):
         """inputs (B, T, J, 8), t (B,) -> v (B, T, J, 3)."""
         b, frames, joints, _ = inputs.shape
         tokens = self.embed(inputs.permute(0, 2, 1, 3).reshape(b, joints, frames * IN_CHANNELS)) + self.joint_embedding
-        step = self.step_mlp(step_embedding(t, STEP_DIM))
-        for temporal, spatial in zip(self.temporal, self.spatial):
-            tokens = spatial(temporal(tokens, step), step)
+        for temporal, spatial, (at_temporal, at_spatial) in zip(self.temporal, self.spatial, self.modulations(t)):
+            tokens = spatial(temporal(tokens, at_temporal), at_spatial)
         out = self.out(self.out_norm(tokens)).reshape(b, joints, frames, 3)
         return out.permute(0, 2, 1, 3)
 
@@ -137,7 +173,7 @@ class _TemporalAttention(nn.Module):
         return a.out_proj((weights @ v).transpose(1, 2).reshape(b, n, d))
 
 
-class FrameDenoiser(nn.Module):
+class FrameDenoiser(_StepModulated):
     """One token per frame holding every joint: temporal attention, then an MLP across joints."""
 
     def __init__(self, config: NetworkConfig):
@@ -155,9 +191,8 @@ class FrameDenoiser(nn.Module):
     def forward(self, inputs: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         b, frames, joints, _ = inputs.shape
         tokens = self.embed(inputs.reshape(b, frames, joints * IN_CHANNELS)) + self.frame_embedding
-        step = self.step_mlp(step_embedding(t, STEP_DIM))
-        for temporal, spatial in zip(self.temporal, self.spatial):
-            tokens = spatial(temporal(tokens, step), step)
+        for temporal, spatial, (at_temporal, at_spatial) in zip(self.temporal, self.spatial, self.modulations(t)):
+            tokens = spatial(temporal(tokens, at_temporal), at_spatial)
         return self.out(self.out_norm(tokens)).reshape(b, frames, joints, 3)
 
 
