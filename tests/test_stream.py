@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -103,6 +104,26 @@ def test_repair_stream_npy(occluded, tmp_path):
     assert all(f.shape == (25, 3) and np.isfinite(f).all() for f in frames)
 
 
+def test_the_network_clock_times_the_forward_passes_run_inside_it(repairer):
+    from posefix.bench.stream import network_clock
+
+    inputs, t = torch.zeros(1, 50, 25, 8), torch.full((1,), 49)
+    with torch.inference_mode():
+        repairer.network(inputs, t)  # outside: not counted
+        with network_clock(repairer) as spent:
+            assert spent[0] == 0
+            start = time.perf_counter()
+            repairer.network(inputs, t)
+            once = spent[0]
+            repairer.network(inputs, t)
+            elapsed = time.perf_counter() - start
+        total = spent[0]
+        repairer.network(inputs, t)  # after: not counted
+    assert 0 < once < total <= elapsed and spent[0] == total
+    with network_clock(LinearInterpolation()) as spent:  # a stage with no network
+        assert spent == [0.0]
+
+
 def test_a_stream_runs_the_repairer_with_fewer_projection_sweeps(repairer, occluded):
     from posefix.models.repairer import STREAM_RIGID_SWEEPS
     from posefix.rigid import SWEEPS
@@ -134,6 +155,8 @@ def test_the_stream_benchmark_times_the_stream_settings_beside_the_stage_as_give
     for method in ("stream (1 sample)", "stream (1 sample), offline settings"):
         assert by[(method, "ms per frame (median)")] > 0
         assert 0 < by[(method, "newest-frame r-ADE (mm)")] < 100
+        # Every push of a frame with a hidden joint runs the network once; the rest of the time is the steps around it.
+        assert 5 < by[(method, "share of the time in the network (%)")] < 95
     # Both play the same frames; the offline repair they are set beside is the same.
     assert by[("stream (1 sample)", "offline r-ADE, same frames (mm)")] == by[("stream (1 sample), offline settings",
                                                                               "offline r-ADE, same frames (mm)")]

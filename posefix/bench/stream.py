@@ -4,6 +4,7 @@ newest frame is from the truth and from the offline repair of the same frame (wh
 from __future__ import annotations
 
 import time
+from contextlib import contextmanager
 
 import numpy as np
 import torch
@@ -17,6 +18,30 @@ from posefix.stream import Stream
 STREAM_PATTERNS = ("random-joints-0.2", "leg-arm", "missing-frames", "estimator")
 # Windows a quick run plays (every frame of each, twice a pattern): minutes, whatever the protocol.
 QUICK_WINDOWS = 40
+
+
+@contextmanager
+def network_clock(stage):
+    """Seconds spent inside ``stage.network``'s forward passes while the context is open (a one-item list, updated
+    as they run); stays at 0 for a stage without a network."""
+    spent, started = [0.0], []
+    network = getattr(stage, "network", None)
+    if not isinstance(network, torch.nn.Module):
+        yield spent
+        return
+
+    def start(module, inputs):
+        started.append(time.perf_counter())
+
+    def stop(module, inputs, output):
+        spent[0] += time.perf_counter() - started.pop()
+
+    hooks = [network.register_forward_pre_hook(start), network.register_forward_hook(stop)]
+    try:
+        yield spent
+    finally:
+        for hook in hooks:
+            hook.remove()
 
 
 def run_stream_bench(windows: WindowSet, repairer, *, patterns=STREAM_PATTERNS, every: int = 10, samples: int = 1,
@@ -35,21 +60,23 @@ def run_stream_bench(windows: WindowSet, repairer, *, patterns=STREAM_PATTERNS, 
         offline = repairer.repair(observed, mask, fps=windows.fps, samples=samples, seed=seed).positions
         for method, stream_settings in ((name, True), (f"{name}, offline settings", False)):
             latencies, live_errors, offline_errors, apart, full_window = [], [], [], [], []
-            for w in range(len(clean)):
-                stream = Stream(repairer, fps=windows.fps, samples=samples, seed=seed, stream_settings=stream_settings)
-                for t in range(clean.shape[1]):
-                    start = time.perf_counter()
-                    frame = stream.push(observed[w, t])
-                    latencies.append(time.perf_counter() - start)
-                    missing = ~mask[w, t]
-                    if missing.any() and t >= 1:
-                        live_errors.append(joint_errors(frame.position, clean[w, t])[missing])
-                        offline_errors.append(joint_errors(offline[w, t], clean[w, t])[missing])
-                        apart.append(joint_errors(frame.position, offline[w, t])[missing])
-                        if t + 1 >= stream.window:
-                            full_window.append(live_errors[-1])
+            with network_clock(repairer) as in_network:
+                for w in range(len(clean)):
+                    stream = Stream(repairer, fps=windows.fps, samples=samples, seed=seed, stream_settings=stream_settings)
+                    for t in range(clean.shape[1]):
+                        start = time.perf_counter()
+                        frame = stream.push(observed[w, t])
+                        latencies.append(time.perf_counter() - start)
+                        missing = ~mask[w, t]
+                        if missing.any() and t >= 1:
+                            live_errors.append(joint_errors(frame.position, clean[w, t])[missing])
+                            offline_errors.append(joint_errors(offline[w, t], clean[w, t])[missing])
+                            apart.append(joint_errors(frame.position, offline[w, t])[missing])
+                            if t + 1 >= stream.window:
+                                full_window.append(live_errors[-1])
             ms = np.array(latencies) * 1000
             metrics = [("ms per frame (median)", np.median(ms)), ("ms per frame (95th percentile)", np.percentile(ms, 95)),
+                       ("share of the time in the network (%)", 100 * in_network[0] / max(ms.sum() / 1000, 1e-12)),
                        ("newest-frame r-ADE (mm)", np.concatenate(live_errors).mean())]
             if full_window:  # windows shorter than the stream's never fill it
                 metrics.append(("newest-frame r-ADE, full window held (mm)", np.concatenate(full_window).mean()))
