@@ -49,7 +49,9 @@ def run_stream_bench(windows: WindowSet, repairer, *, patterns=STREAM_PATTERNS, 
     """Every ``every``-th window is played frame by frame (its first frames warm the stream up like any other), with
     the stream's settings (``RepairStage.for_stream``) and, beside them, with the stage as given (what they buy).
     The newest frame's error is given over every frame and, apart, over the frames pushed once the stream holds a
-    full window (what a stream that has run a while returns; in windows as long as the stream's, only the last)."""
+    full window (what a stream that has run a while returns; in windows as long as the stream's, only the last).
+    The share of the time spent in the network's forward passes says how much of the latency a cheaper network
+    could remove; the rest is the hand-made steps around it and the Python between them."""
     torch.set_num_threads(threads)
     clean = windows.windows[::every]
     records = []
