@@ -94,11 +94,12 @@ class _StepModulated(nn.Module):
             return self._modulations(t)
         key = (int(t[0]), t.device, tuple((p.data_ptr(), p._version) for p in weights))
         cache = self.__dict__.setdefault("_modulation_cache", {})
-        if key not in cache:
+        kept = cache.get(key)
+        if kept is None:
             if len(cache) >= 64:  # stale entries, or more steps than any sampler calls
                 cache.clear()
-            cache[key] = self._modulations(t[:1])  # (1, 1, width) each: broadcast over the batch
-        return cache[key]
+            kept = cache[key] = self._modulations(t[:1])  # (1, 1, width) each: broadcast over the batch
+        return kept
 
     def _modulations(self, t: torch.Tensor) -> list:
         step = self.step_mlp(step_embedding(t, STEP_DIM))
