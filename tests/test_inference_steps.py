@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 import pytest
+import torch
 from pydantic import ValidationError
 from scipy.stats import spearmanr
 from typer.testing import CliRunner
@@ -13,7 +14,8 @@ from posefix import Repairer
 from posefix.cli import app
 from posefix.errors import PosefixInputError
 from posefix.models.calibration import UncertaintyCalibration, noise_level
-from posefix.models.repairer import INFERENCE_STEPS, RepairerConfig
+from posefix.metrics import joint_errors
+from posefix.models.repairer import INFERENCE_STEPS, NOISY_CONFIDENCE, RepairerConfig
 from posefix.rigid import measured_lengths
 from posefix.train.calibration import fit_base, fit_factors
 
@@ -74,6 +76,30 @@ def test_switching_off_rigid_projection_lets_bones_stretch(shipped, occluded):
     assert stretch(full) < 0.3 * stretch(loose)
     np.testing.assert_array_equal(full[mask], clean[mask])  # observed joints kept either way
     np.testing.assert_array_equal(loose[mask], clean[mask])
+
+
+def test_observations_whose_bones_stretch_reach_the_network_as_noisy_and_are_kept_as_given(shipped, occluded, rng):
+    clean, mask = occluded
+    noisy = np.where(mask[..., None], clean + rng.normal(0.0, 30.0, clean.shape).astype(np.float32), np.nan)
+    confidences = []
+    hook = shipped.network.register_forward_pre_hook(lambda module, inputs: confidences.append(inputs[0][..., 7].clone()))
+    try:
+        exact = shipped.repair(clean, mask, seed=0, samples=1)
+        detected = shipped.repair(noisy, mask, seed=0, samples=1)
+        undetected = shipped.without("stretch-noise-detection").repair(noisy, mask, seed=0, samples=1)
+    finally:
+        hook.remove()
+    seen = torch.from_numpy(mask)[None]
+    assert torch.all(confidences[0][seen] == 1.0)  # exact input: the bones hold
+    assert torch.all(confidences[1][seen] == NOISY_CONFIDENCE)
+    assert torch.all(confidences[2][seen] == 1.0)
+    assert torch.all(confidences[1][~seen] == 0.0)
+    np.testing.assert_array_equal(detected.positions[mask], noisy[mask])  # not denoised: kept as given
+    np.testing.assert_array_equal(exact.positions[mask], clean[mask])
+    # Read as noisy, the missing joints follow the noise of their neighbours less.
+    missing = ~mask
+    assert (joint_errors(detected.positions, clean)[missing].mean()
+            < 0.9 * joint_errors(undetected.positions, clean)[missing].mean())
 
 
 def test_active_steps_leave_out_what_a_model_lacks(shipped):

@@ -64,7 +64,8 @@ class Normalisation(BaseModel):
 # The hand-made steps around the network's one forward pass, in the order a repair runs them. Windowing and
 # blending, the rate handling and the blend of observations by confidence are the repair itself, not steps.
 INFERENCE_STEPS = {
-    "stretch-noise-detection": "joints labelled exact whose bones stretch are treated as noisy observations",
+    "stretch-noise-detection": "joints labelled exact whose bones stretch are treated as noisy observations (the network "
+                               "reads them at the noisy confidence; they are kept as given unless denoised)",
     "sparse-window-fallback": "a window that sees too little takes linear interpolation across its gap",
     "mirroring": "a window occluded mostly on limbs training never hid is repaired as its mirror image",
     "edge-continuation": "a gap at a window's end starts from a damped continuation of the edge motion",
@@ -512,6 +513,8 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
             # Joints said to be exact whose bones still stretch are noisy: neither measured nor anchors.
             stretched = (stretch > RIGID_TOLERANCE_MM) & self.runs("stretch-noise-detection")
             noisy = noisy | stretched
+            # ... and the network is told so, as training showed it noisy observations; they are still kept as given.
+            trust = np.where(stretched[:, None, None] & (trust >= 1), np.float32(NOISY_CONFIDENCE), trust)
         use_frame = self.body_frame if body_frame is None else bool(body_frame)
         rotations = self._pelvis_rotations(values, observed, noisy, fps) if use_frame else None
         if rotations is not None:
