@@ -31,13 +31,15 @@ def markdown_table(records: list[dict], rows: str, columns: str, fmt: str = "{:.
 
 
 # What a card says of each stage's task, from its resolved config.
-def _stage_summary(stage: dict, machine: dict) -> str:
+def _stage_summary(stage: dict, machine: dict, ran_precision: str | None = None) -> str:
+    """``ran_precision``: the precision the training itself recorded, where the model's training record has it."""
     c = stage["config"]
     if stage["task"] == "train-repairer":
         net = f"`{c['network']}` network, depth {c['depth'] or 8}, width {c['width']}"
         if c.get("precision") == "bfloat16":  # older runs did not record the CPU's bfloat16; they ran on one that had it
+            fell_back = ran_precision == "float32" if ran_precision else machine.get("native_bfloat16") is False
             net += (", float32 forward pass (bfloat16 asked for; this CPU has no bfloat16 arithmetic)"
-                    if machine.get("native_bfloat16") is False else ", bfloat16 forward pass")
+                    if fell_back else ", bfloat16 forward pass")
         start = f"from `{Path(c['init']).name}`" if c.get("init") else "from random weights"
         steps = f"diffusion steps {c['min_step']}-49" if c["min_step"] else "every diffusion step"
         return (f"{c['iterations']} steps at batch {c['batch_size']} {start}, {net}, lr {c['lr']:g} (warm-up {c['warmup']}, "
@@ -57,13 +59,17 @@ def _mix(patterns: list[str]) -> str:
     return ", ".join(f"{p} {patterns.count(p)} in {len(patterns)}" for p in dict.fromkeys(patterns))
 
 
-def _cpu_text(machine: dict) -> str:
+def _cpu_name(machine: dict) -> str:
     """The CPU's name and vector units, as far as the run recorded them (older runs recorded neither)."""
     known = [machine.get("processor"), machine.get("cpu_capability")]
     if machine.get("native_bfloat16") is not None:
         known.append("bfloat16 arithmetic" if machine["native_bfloat16"] else "no bfloat16 arithmetic")
-    known = [k for k in known if k]
-    return f" ({', '.join(known)})" if known else ""
+    return ", ".join(k for k in known if k)
+
+
+def _cpu_text(machine: dict) -> str:
+    name = _cpu_name(machine)
+    return f" ({name})" if name else ""
 
 
 def training_section(folder: Path, config: dict) -> str:
@@ -74,7 +80,10 @@ def training_section(folder: Path, config: dict) -> str:
     files = {name for listed in provenance["data"].values() for name in listed}
     held_out = {h for s in provenance["stages"] for h in s["config"].get("held_out") or []}
     overrides = f" with overrides {', '.join(provenance['overrides'])}" if provenance["overrides"] else ""
-    stages = "\n".join(f"  {i}. `{s['name']}` ({s['task']}, {s['wall_time_s'] / 60:.1f} min): {_stage_summary(s, machine)}"
+    # A stage kept from an earlier run (--resume) may have run elsewhere: its own machine where it recorded one.
+    ran_precision = config.get("training", {}).get("precision")
+    stages = "\n".join(f"  {i}. `{s['name']}` ({s['task']}, {s['wall_time_s'] / 60:.1f} min): "
+                       f"{_stage_summary(s, s.get('machine', machine), ran_precision)}"
                        for i, s in enumerate(provenance["stages"], 1))
     parents = "".join(f"\n- parent: `{name}`, weights sha256 `{sha}`" for name, sha in provenance["parents"].items())
     commit = f", commit {code['git_commit'][:10]}{' (uncommitted changes)' if code.get('git_dirty') else ''}" if code.get("git_commit") else ""
@@ -83,15 +92,19 @@ def training_section(folder: Path, config: dict) -> str:
         commit += f"; the checkout moved to {at_end['git_commit'][:10]} during the run, the stages ran the code they started with"
     elif at_end.get("git_dirty") and not code.get("git_dirty"):
         commit += "; the checkout had uncommitted changes by the end of the run, the stages ran the code they started with"
-    # A resumed run keeps the stages done earlier: say which code and threads each ran with.
-    ran = [(s.get("code", {}).get("git_commit", "")[:10], s["config"].get("threads")) for s in provenance["stages"]]
+    # A resumed run keeps the stages done earlier: say which code, threads and machine each ran with.
+    ran = [(s.get("code", {}).get("git_commit", "")[:10], s["config"].get("threads"),
+            _cpu_name(s["machine"]) if "machine" in s else None) for s in provenance["stages"]]
     if len(set(ran)) > 1:
         parts, first = [], 1
-        for (sha, threads), group in itertools.groupby(ran):
+        elsewhere = len({where for _, _, where in ran}) > 1
+        for (sha, threads, where), group in itertools.groupby(ran):
             last = first + len(list(group)) - 1
             which = f"stage {first}" if first == last else f"stages {first}-{last}"
-            threads_text = f" ({threads} thread{'s' if threads != 1 else ''})" if threads else ""
-            parts.append(f"{which} at {sha or 'an unknown commit'}{threads_text}")
+            said = [f"{threads} thread{'s' if threads != 1 else ''}"] if threads else []
+            if elsewhere:  # stages ran on other machines, or older records name none: say each one's
+                said.append(f"on {where}" if where else "its machine not recorded")
+            parts.append(f"{which} at {sha or 'an unknown commit'}{' (' + '; '.join(said) + ')' if said else ''}")
             first = last + 1
         commit += "; resumed: " + ", ".join(parts)
     from posefix.io.dataset import dataset_of

@@ -121,6 +121,7 @@ def test_recipe_runs_end_to_end_and_records_provenance(name, request, quick_runs
     for stage in provenance["stages"]:
         assert stage["config"]["out"].startswith(str(run / stage["name"]))
         assert stage["wall_time_s"] >= 0 and len(stage["weights_sha256"]) == 64
+        assert stage["machine"] == provenance["machine"]  # each stage's own, kept by a resumed run
     assert provenance["code"]["posefix"] and provenance["machine"]["torch_threads"] == 1
     assert isinstance(provenance["machine"]["native_bfloat16"], bool) and provenance["machine"]["cpu_capability"]
 
@@ -349,6 +350,30 @@ def test_a_resumed_runs_card_says_which_code_each_stage_ran(quick_runs, tmp_path
     text = training_section(final, json.loads((final / "config.json").read_text()))
     assert f"resumed: stages 1-4 at {earlier}" in text and "stage 5 at ffffffffff (1 thread)" in text
     assert "  1. `repairer` (train-repairer" in text and "  5. `gap-steps` (choose-gap-steps" in text
+    assert "machine not recorded" not in text and " on " not in text.split("resumed:")[1].split("\n")[0]
+
+
+def test_a_resumed_runs_card_names_the_machine_of_each_stage_and_the_precision_its_training_ran_in(quick_runs, tmp_path):
+    from posefix.cards import training_section
+
+    final = final_copy(quick_runs, "h36m17-repairer", tmp_path)
+    provenance = json.loads((final / "provenance.json").read_text())
+    for stage in provenance["stages"][:2]:  # kept from a run older than the per-stage machine record
+        del stage["machine"]
+    later = {**provenance["machine"], "processor": "Later CPU", "cpu_capability": "AVX2", "native_bfloat16": False}
+    for stage in provenance["stages"][2:]:
+        stage["machine"], stage["code"] = later, {"posefix": "0.1.0", "git_commit": "f" * 40, "git_dirty": False}
+    provenance["machine"] = later
+    (final / "provenance.json").write_text(json.dumps(provenance))
+    config = json.loads((final / "config.json").read_text())
+    earlier = provenance["stages"][0]["code"]["git_commit"][:10]
+    text = training_section(final, config | {"training": {**config["training"], "precision": "bfloat16"}})
+    assert f"stages 1-2 at {earlier} (1 thread; its machine not recorded)" in text
+    assert "stages 3-5 at ffffffffff (1 thread; on Later CPU, AVX2, no bfloat16 arithmetic)" in text
+    # The training recorded bfloat16, though the machine that resumed the run has none.
+    assert "width 32, bfloat16 forward pass" in text
+    text = training_section(final, config | {"training": {**config["training"], "precision": "float32"}})
+    assert "width 32, float32 forward pass (bfloat16 asked for" in text
 
 
 @pytest.mark.parametrize("moved", [False, True])

@@ -297,6 +297,7 @@ def run_recipe(name_or_path: str | Path, out: str | Path, *, resume: bool = Fals
     # The code this process runs is the checkout as it was when it started (its modules are imported then): that is
     # what a stage records, and a checkout that moved meanwhile is recorded beside it.
     running_code = code_version()
+    running_machine = machine_record(threads)  # a stage kept from an earlier run keeps the machine it ran on
     records = []
     for number, stage in enumerate(recipe.stages, 1):
         config = configs[stage.name]
@@ -316,7 +317,7 @@ def run_recipe(name_or_path: str | Path, out: str | Path, *, resume: bool = Fals
         record = {"name": stage.name, "task": stage.task, "config": resolved, "output": str(output),
                   "weights_sha256": sha256_of(output / WEIGHTS),
                   "wall_time_s": round(_wall_time(stage.task, output, stage_started), 1),
-                  "code": running_code}
+                  "code": running_code, "machine": running_machine}
         state["stages"][stage.name] = record
         _write_json(state_path, state)
         records.append(record)
@@ -329,7 +330,7 @@ def run_recipe(name_or_path: str | Path, out: str | Path, *, resume: bool = Fals
     provenance = {
         "recipe": recipe.name, "recipe_sha256": recipe_sha, "kind": recipe.kind,
         "overrides": [f"{t}.{f}={json.dumps(v)}" for t, f, v in parsed],
-        "parents": parents, "stages": records, "data": data_files(recipe.skeleton, data), "machine": machine_record(threads),
+        "parents": parents, "stages": records, "data": data_files(recipe.skeleton, data), "machine": running_machine,
         "code": running_code, "wall_time_s": round(sum(r["wall_time_s"] for r in records), 1),
         "weights_sha256": sha256_of(final / WEIGHTS),
     }
