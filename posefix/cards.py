@@ -95,9 +95,9 @@ def training_section(folder: Path, config: dict) -> str:
     # A resumed run keeps the stages done earlier: say which code, threads and machine each ran with.
     ran = [(s.get("code", {}).get("git_commit", "")[:10], s["config"].get("threads"),
             _cpu_name(s["machine"]) if "machine" in s else None) for s in provenance["stages"]]
+    elsewhere = len({where for _, _, where in ran}) > 1
     if len(set(ran)) > 1:
         parts, first = [], 1
-        elsewhere = len({where for _, _, where in ran}) > 1
         for (sha, threads, where), group in itertools.groupby(ran):
             last = first + len(list(group)) - 1
             which = f"stage {first}" if first == last else f"stages {first}-{last}"
@@ -117,7 +117,7 @@ def training_section(folder: Path, config: dict) -> str:
   (recipe sha256 `{provenance['recipe_sha256'][:16]}...`; every stage's resolved settings are in `provenance.json`)
 - stages:
 {stages}
-- wall time {provenance['wall_time_s'] / 60:.1f} min in all on {machine['machine']}{_cpu_text(machine)}, {machine['cpus']} CPUs,
+- wall time {provenance['wall_time_s'] / 60:.1f} min in all{', the run that finished it' if elsewhere else ''} on {machine['machine']}{_cpu_text(machine)}, {machine['cpus']} CPUs,
   {machine['torch_threads']} torch thread{'s' if machine['torch_threads'] != 1 else ''} (torch {machine['torch']}, posefix {code['posefix']}{commit})
 - data: {dataset.title} {splits}, {len(files)} files (sha256 of each in `provenance.json`), {len(held_out)} train files
   held out of training for validation; test files never seen{parents}

@@ -351,6 +351,7 @@ def test_a_resumed_runs_card_says_which_code_each_stage_ran(quick_runs, tmp_path
     assert f"resumed: stages 1-4 at {earlier}" in text and "stage 5 at ffffffffff (1 thread)" in text
     assert "  1. `repairer` (train-repairer" in text and "  5. `gap-steps` (choose-gap-steps" in text
     assert "machine not recorded" not in text and " on " not in text.split("resumed:")[1].split("\n")[0]
+    assert "the run that finished it" not in text
 
 
 def test_a_resumed_runs_card_names_the_machine_of_each_stage_and_the_precision_its_training_ran_in(quick_runs, tmp_path):
@@ -370,6 +371,7 @@ def test_a_resumed_runs_card_names_the_machine_of_each_stage_and_the_precision_i
     text = training_section(final, config | {"training": {**config["training"], "precision": "bfloat16"}})
     assert f"stages 1-2 at {earlier} (1 thread; its machine not recorded)" in text
     assert "stages 3-5 at ffffffffff (1 thread; on Later CPU, AVX2, no bfloat16 arithmetic)" in text
+    assert "min in all, the run that finished it on " in text  # its machine is not every stage's
     # The training recorded bfloat16, though the machine that resumed the run has none.
     assert "width 32, bfloat16 forward pass" in text
     text = training_section(final, config | {"training": {**config["training"], "precision": "float32"}})
