@@ -7,7 +7,9 @@ up by those two, each factor the ``coverage`` quantile of error / base over the 
 fitted on motion the model never trained on (posefix.train.calibration). The base is the spread plus 1 mm,
 or, fitted with it, a power of that times a power of how fast the repaired joint moves (fast joints are
 repaired worse) times a scale per joint (hands and feet worse than hips), and optionally powers of the span
-and noise level themselves: the bins are coarse, and within one the error still grows with both.
+and noise level themselves: the bins are coarse, and within one the error still grows with both. Where the
+calibration says so, the span a joint is looked up by grows with the share of its frame's joints that are
+missing too: a joint missing with the whole frame has no neighbour to be repaired from.
 """
 
 from __future__ import annotations
@@ -57,6 +59,8 @@ class UncertaintyCalibration(BaseModel):
     span_exponent: float = Field(0.0, description="... times (1 + gap span in frames) to this power ...")
     noise_exponent: float = Field(0.0, description="... times (1 + noise level in mm) to this power ...")
     joint_scales: list[float] | None = Field(None, description="... times this scale per joint (None: 1)")
+    frame_share_weight: float = Field(0.0, ge=0, description="span and base take the gap span times (1 + this x the "
+                                      "share of the frame's joints missing)")
 
     @model_validator(mode="after")
     def _shapes(self) -> UncertaintyCalibration:
@@ -64,10 +68,16 @@ class UncertaintyCalibration(BaseModel):
             raise ValueError("factors must have one row per noise bin and one column per span bin")
         return self
 
+    def effective_span(self, span: np.ndarray, missing_share: np.ndarray | None) -> np.ndarray:
+        """The gap span (frames), lengthened where the frame's other joints are missing too (``frame_share_weight``)."""
+        if not self.frame_share_weight or missing_share is None:
+            return np.asarray(span)
+        return np.asarray(span, np.float64) * (1.0 + self.frame_share_weight * np.asarray(missing_share, np.float64))
+
     def base(self, spread: np.ndarray, speed: np.ndarray | None = None, joint: np.ndarray | None = None,
              span: np.ndarray | None = None, level: np.ndarray | None = None) -> np.ndarray:
         """The size the factors multiply: from the samples' spread (mm), the joint's speed (mm/s), its index, and
-        where the calibration has those terms, the gap span (frames) and noise level (mm)."""
+        where the calibration has those terms, the (effective) gap span (frames) and noise level (mm)."""
         size = (np.asarray(spread, np.float64) + SPREAD_FLOOR_MM) ** self.spread_exponent
         if self.speed_exponent and speed is not None:
             size = size * (1.0 + np.asarray(speed, np.float64) / SPEED_UNIT_MM_S) ** self.speed_exponent
@@ -80,10 +90,11 @@ class UncertaintyCalibration(BaseModel):
         return size
 
     def radius(self, spread: np.ndarray, span: np.ndarray, level: np.ndarray, speed: np.ndarray | None = None,
-               joint: np.ndarray | None = None) -> np.ndarray:
+               joint: np.ndarray | None = None, missing_share: np.ndarray | None = None) -> np.ndarray:
         """Radius (mm) from the samples' spread (mm), the gap span (frames), the sequence's noise level (mm), and,
-        where the calibration uses them, the joint's speed (mm/s) and index; all of one shape (``joint`` may be
-        the joints' indices alone, broadcast along the last axis)."""
+        where the calibration uses them, the joint's speed (mm/s), its index and the share of its frame's joints
+        missing; all of one shape (``joint`` may be the joints' indices alone, broadcast along the last axis)."""
+        span = self.effective_span(span, missing_share)
         column = np.clip(np.searchsorted(self.span_edges, span, side="right") - 1, 0, len(self.span_edges) - 1)
         row = np.clip(np.searchsorted(self.noise_edges, level, side="right") - 1, 0, len(self.noise_edges) - 1)
         return (np.asarray(self.factors, np.float64)[row, column] * self.base(spread, speed, joint, span, level)).astype(np.float32)

@@ -583,14 +583,15 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
             np.copyto(repaired, as_given[0], where=kept[0])
             np.copyto(draws, as_given, where=kept)
         check_output(repaired, "the Repairer")
-        # What the uncertainty is made of: the samples' spread, each gap's span and the sequence's noise level
-        # (posefix.models.calibration).
+        # What the uncertainty is made of: the samples' spread, each gap's span, the sequence's noise level and the
+        # share of each frame's joints missing (posefix.models.calibration).
         spread = _spread(draws)
         span = interpolation_span(known)
         level = np.broadcast_to(noise_level(values, known)[:, None, None], spread.shape)
-        features = (spread, span, level, speed)
+        missing_share = np.broadcast_to(1.0 - known.mean(axis=-1, keepdims=True), spread.shape)
+        features = (spread, span, level, speed, missing_share)
         if self.config.uncertainty is not None and self.runs("calibrated-uncertainty"):
-            spread = self.config.uncertainty.radius(spread, span, level, speed, np.arange(spread.shape[-1]))
+            spread = self.config.uncertainty.radius(spread, span, level, speed, np.arange(spread.shape[-1]), missing_share)
         spread = np.where(keep[..., 0] >= 1, 0.0, spread)  # joints kept exactly have no spread (not rounding noise)
         result = RepairResult(positions=repaired.astype(np.float32), uncertainty=spread.astype(np.float32),
                               samples=draws.astype(np.float32, copy=False))

@@ -6,7 +6,8 @@ sampler, and each factor of the radius (posefix.models.calibration) is the ``cov
 repaired joints' error / base in its bin, each pattern weighed alike. With ``speed`` and ``per_joint``, the
 base's exponents and joint scales come first, from a least-squares fit of the log error on the log spread,
 log speed and joint, with log span and log noise level beside them: the bins take those over, or, with
-``span_and_noise``, the base keeps their fitted powers too and the bins correct what is left.
+``span_and_noise``, the base keeps their fitted powers too and the bins correct what is left. With
+``frame_share_weight``, the span in all of that is lengthened by the share of the frame's joints missing.
 """
 
 from __future__ import annotations
@@ -46,6 +47,9 @@ class CalibrateUncertaintyConfig(BaseModel):
     per_joint: bool = Field(False, description="a scale per joint (hands and feet are repaired worse than hips)")
     span_and_noise: bool = Field(False, description="the base also grows with the gap span and the noise level (powers "
                                  "fitted with the other terms), so that the error is ranked within a bin too")
+    frame_share_weight: float = Field(0.0, ge=0, description="the gap span counts as span x (1 + this x the share "
+                                      "of the frame's joints missing): a joint missing with its whole frame is repaired "
+                                      "worse than one missing alone with the same span")
     seed: int = 0
     threads: PositiveInt | None = None
 
@@ -128,25 +132,29 @@ def calibrate_uncertainty(config: CalibrateUncertaintyConfig, *, progress: bool 
         missing = ~mask
         error = joint_errors(result.positions, clean)[missing]
         joint = np.broadcast_to(np.arange(mask.shape[-1]), mask.shape)[missing]
-        # error, spread, span, level, speed, joint
+        # error, spread, span, level, speed, missing share, joint
         per_pattern[pattern] = (error,) + tuple(f[missing] for f in features) + (joint,)
         bar.update(1, float(error.mean()) if error.size else float("nan"))
     bar.close()
     parts = [p for p in per_pattern.values() if len(p[0])]
-    error, spread, span, level, speed, joint = (np.concatenate([p[k] for p in parts]).astype(np.float64) for k in range(6))
+    error, spread, span, level, speed, share, joint = (np.concatenate([p[k] for p in parts]).astype(np.float64)
+                                                       for k in range(7))
     joint = joint.astype(int)
     weight = np.concatenate([np.full(len(p[0]), 1.0 / len(p[0])) for p in parts])  # every pattern counts alike
-    fitted = fit_base(error, spread, span, level, speed, joint, weight, mask.shape[-1], with_speed=config.speed,
+    lookup = UncertaintyCalibration(span_edges=[1], noise_edges=[0.0], factors=[[1.0]],
+                                    frame_share_weight=config.frame_share_weight)
+    effective = lookup.effective_span(span, share)
+    fitted = fit_base(error, spread, effective, level, speed, joint, weight, mask.shape[-1], with_speed=config.speed,
                       per_joint=config.per_joint, span_and_noise=config.span_and_noise)
-    base = UncertaintyCalibration(span_edges=[1], noise_edges=[0.0], factors=[[1.0]], **fitted).base(spread, speed, joint,
-                                                                                                      span, level)
-    factors = fit_factors(error / base, span, level, weight, config.span_edges, config.noise_edges, config.coverage,
+    base = lookup.model_copy(update=fitted).base(spread, speed, joint, effective, level)
+    factors = fit_factors(error / base, effective, level, weight, config.span_edges, config.noise_edges, config.coverage,
                           config.min_count)
     calibration = UncertaintyCalibration(coverage=config.coverage, span_edges=config.span_edges,
-                                         noise_edges=config.noise_edges, factors=factors, **fitted)
-    coverage = {pattern: round(float((e <= calibration.radius(sp, sn, lv, v, j)).mean()), 3)
-                for pattern, (e, sp, sn, lv, v, j) in per_pattern.items() if len(e)}
-    rank = float(spearmanr(calibration.radius(spread, span, level, speed, joint), error)[0])
+                                         noise_edges=config.noise_edges, factors=factors,
+                                         frame_share_weight=config.frame_share_weight, **fitted)
+    coverage = {pattern: round(float((e <= calibration.radius(sp, sn, lv, v, j, m)).mean()), 3)
+                for pattern, (e, sp, sn, lv, v, m, j) in per_pattern.items() if len(e)}
+    rank = float(spearmanr(calibration.radius(spread, span, level, speed, joint, share), error)[0])
     model.config = model.config.model_copy(update={"uncertainty": calibration.model_copy(update={
         "held_out_coverage": coverage, "rank_correlation": round(rank, 3),
         "fitted_on": f"{len(clean)} windows of {model.config.window} frames (stride {config.stride}) from "
