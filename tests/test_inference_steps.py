@@ -178,6 +178,28 @@ def test_span_and_noise_in_the_base_rank_the_errors_within_a_bin():
     assert spearmanr(with_terms, error)[0] > spearmanr(without, error)[0] + 0.05
 
 
+def test_lengthening_the_span_by_the_frames_missing_share_covers_whole_frame_gaps_as_well_as_lone_joints():
+    rng = np.random.default_rng(3)
+    n = 30000
+    span, level = rng.integers(1, 30, n).astype(float), np.full(n, 3.0)
+    share = np.where(rng.random(n) < 0.5, 0.05, 1.0)  # a joint missing alone, or with its whole frame
+    error = np.abs(rng.normal(0, 1, n)) * (1 + span * (1 + share))
+
+    def coverage_by_share(weight):
+        lookup = UncertaintyCalibration(span_edges=[1], noise_edges=[0.0], factors=[[1.0]], frame_share_weight=weight)
+        effective = lookup.effective_span(span, share)
+        edges = [1, 3, 6, 12, 24]
+        factors = fit_factors(error, effective, level, np.ones(n), edges, [0.0], 0.9, 30)
+        inside = error <= lookup.model_copy(update={"span_edges": edges, "factors": factors}).radius(
+            np.zeros(n), span, level, missing_share=share)  # a base of 0 + 1 mm: the bins alone
+        return [inside[share == s].mean() for s in (0.05, 1.0)]
+
+    alone, whole_frame = coverage_by_share(0.0)
+    assert whole_frame < 0.86 and alone > 0.94  # one factor for both: too narrow for whole frames
+    for covered in coverage_by_share(1.0):
+        assert covered == pytest.approx(0.9, abs=0.02)
+
+
 def test_a_calibrated_repairer_reports_the_radius(shipped, occluded):
     clean, mask = occluded
     calibration = UncertaintyCalibration(span_edges=[1, 10], noise_edges=[0.0, 10.0], factors=[[2.0, 3.0], [4.0, 5.0]])
@@ -189,6 +211,11 @@ def test_a_calibrated_repairer_reports_the_radius(shipped, occluded):
     long_gap = np.zeros_like(mask)
     long_gap[20:40, 10:16] = True  # inside the 30-frame gap: span 31, the second span bin
     np.testing.assert_allclose(result.uncertainty[long_gap], 3.0 * (spread[long_gap] + 1.0), rtol=1e-5)
+    # Six or seven of the 25 joints are missing in those frames: span 31 x (1 + 2 x 6/25 or 7/25) is past 40.
+    by_share = calibration.model_copy(update={"span_edges": [1, 10, 40], "factors": [[2.0, 3.0, 7.0], [4.0, 5.0, 6.0]],
+                                              "frame_share_weight": 2.0})
+    lengthened = _with(shipped, uncertainty=by_share).repair(clean, mask, seed=0).uncertainty
+    np.testing.assert_allclose(lengthened[long_gap], 7.0 * (spread[long_gap] + 1.0), rtol=1e-5)
 
 
 def test_bench_ablate_prints_a_row_per_step(shipped, data_root, tmp_path):
