@@ -280,8 +280,10 @@ The forecast that reads each repair (`posefix bench --task pipeline --ablate --p
                 scales = calibration["joint_scales"]
                 terms.append(f"a scale per joint ({min(scales):.2f}-{max(scales):.2f})")
             base = " x ".join(terms)
+        share = calibration.get("frame_share_weight") if calibration else None
+        span_note = (f", the gap span taken x (1 + {share:g} x the share of its frame's joints missing)" if share else "")
         how = (f"the radius within which a repaired joint's true position lies with probability {calibration['coverage']:g}: "
-               f"{base} times a factor by gap span and noise level, fitted on "
+               f"{base} times a factor by gap span and noise level{span_note}, fitted on "
                f"{calibration['fitted_on']} (rank correlation with the error there {calibration['rank_correlation']})"
                if calibration else "the spread of the samples (not calibrated)")
         uncertainty_text = f"""

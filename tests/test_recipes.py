@@ -338,6 +338,19 @@ def test_the_gap_steps_stage_drops_a_long_gap_step_only_where_it_does_not_pay(qu
     assert {"sparse-window-fallback", "unseen-joint-interpolation"} - set(chosen["dropped"]) <= set(model.config.inference)
 
 
+def test_the_h36m_recipes_calibrate_by_the_share_of_the_frame_missing_and_the_card_says_so(quick_runs, tmp_path):
+    final = final_copy(quick_runs, "h36m17-repairer", tmp_path)
+    calibration = Repairer.from_pretrained(final).config.uncertainty
+    assert calibration.frame_share_weight == 1.0 and set(calibration.held_out_coverage) == {"random-joints-0.4", "leg-arm"}
+    records = [{"method": method, "corruption": "random-joints-0.4", "metric": "r-ADE", "value": value, "n_windows": 10,
+                "seconds": 1.0, "task": "repair", "protocol": "h36m17@25fps", "kind": "deployable"}
+               for method, value in (("repairer", 3.0), ("linear-interp", 9.0), ("pca", 8.0))]
+    (tmp_path / "repair.json").write_text(json.dumps(records))
+    result = CliRunner().invoke(app, ["card", str(final), "--repair", str(tmp_path / "repair.json")])
+    assert result.exit_code == 0, result.output
+    assert "the gap span taken x (1 + 1 x the share of its frame's joints missing)" in (final / "CARD.md").read_text()
+
+
 def test_a_resumed_runs_card_says_which_code_each_stage_ran(quick_runs, tmp_path):
     from posefix.cards import training_section
 
