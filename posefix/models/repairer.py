@@ -257,8 +257,6 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         """What a ``posefix.Stream`` runs: this model with ``STREAM_RIGID_SWEEPS`` sweeps, for a lower latency a frame."""
         return self.with_rigid_sweeps(min(self.rigid_sweeps, STREAM_RIGID_SWEEPS))
 
-
-
     def first_guess(self, values: np.ndarray, mask: np.ndarray, noisy: np.ndarray | None = None) -> np.ndarray:
         """Linear interpolation of the observed joints of (N, W, J, 3); the gaps at the window's ends and a
         forecasting block continue the motion where the config says so (posefix.baselines.first_guess).
