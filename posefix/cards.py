@@ -142,10 +142,11 @@ def _limits_section(limits: tuple[str, ...]) -> str:
 
 def write_repairer_card(folder: Path, repair: list[dict], speed: list[dict] | None = None, mirrored: list[dict] | None = None,
                         limits: tuple[str, ...] = (), ablation_run: list[dict] | None = None,
-                        pipeline_ablation: list[dict] | None = None) -> Path:
+                        pipeline_ablation: list[dict] | None = None, stream: list[dict] | None = None) -> Path:
     """CARD.md of a Repairer folder from its config, its provenance and the benchmark's records. ``ablation_run``: the
     records of a separate `--ablate` run (e.g. on the quick subset), scored against its own full-model rows;
-    ``pipeline_ablation``: those of `posefix bench --task pipeline --ablate` (the forecast at 80 ms from each repair)."""
+    ``pipeline_ablation``: those of `posefix bench --task pipeline --ablate` (the forecast at 80 ms from each repair);
+    ``stream``: those of `posefix bench --task stream` (frame by frame, posefix.Stream)."""
     config = json.loads((folder / "config.json").read_text())
     source = ablation_run if ablation_run is not None else repair
     ablation = [r for r in source if r["metric"] == "r-ADE" and " without " in r["method"] and r["kind"] == "deployable"]
@@ -168,7 +169,8 @@ def write_repairer_card(folder: Path, repair: list[dict], speed: list[dict] | No
     net = config["network"]
     headline = (f"> r-ADE {value[('repairer', 'random-joints-0.4')]:.1f} mm at random-joints-0.4 (linear interpolation "
                 f"{value[('linear-interp', 'random-joints-0.4')]:.1f}, PCA {value[('pca', 'random-joints-0.4')]:.1f})"
-                + (f"; {default_ms:.0f} ms per window on 2 CPU threads" if speed else ""))
+                + (f"; {default_ms:.0f} ms per window on 2 CPU threads" if speed else "")
+                + _stream_headline(stream or []))
     rigid = config.get("rigid")
     rigid_text = (f"The repaired joints are then moved onto the skeleton's rigid lengths, found in the training data: "
                   f"{len(rigid['pairs'])} joint pairs (bones and rigid bodies; their lengths measured on the input where "
@@ -315,6 +317,7 @@ rank correlation with the error:
         chosen = [r for r in repair if r["metric"] == metric]
         if chosen:
             denoise_text += f"\n{title}, noisy patterns, beside the smoothing baselines:\n\n{markdown_table(chosen, 'method', 'corruption')}\n"
+    stream_text = _stream_section(stream or [])
     protocol = rade[0].get("protocol", "cmu25@25fps")
     windows_text = "P1 test windows" if protocol == "cmu25@25fps" else f"{protocol} test windows"
     licence_text = _licence_section(config["skeleton"])
@@ -342,13 +345,41 @@ Error (mm) on observed but noisy joints, before (input) and after repair:
 
 {markdown_table(observed, 'method', 'corruption')}
 {denoise_text}
-{speed_text}
+{speed_text}{stream_text}
 {uncertainty_text}{sampler_text}{ablation_text}{ends_text}{mirrored_text}{limits}{licence_text}"""
     atomic_write(folder / "CARD.md", lambda tmp: Path(tmp).write_text(card))
     return folder / "CARD.md"
 
 
 PREDICTORS = ("zero-velocity", "constant-velocity", "mlp")  # the predictors of the forecast benchmark
+
+
+STREAM_METHOD = "stream (1 sample)"  # the row of posefix.Stream's defaults in `posefix bench --task stream`
+
+
+def _stream_headline(stream: list[dict]) -> str:
+    ms = [r["value"] for r in stream if r["method"] == STREAM_METHOD and r["metric"] == "ms per frame (median)"]
+    return f"; live, {min(ms):.1f}-{max(ms):.1f} ms per pushed frame (median) on 2 CPU threads" if ms else ""
+
+
+def _stream_section(stream: list[dict]) -> str:
+    """One table per stream played (rows: corruption, columns: metric), as `posefix bench --task stream` prints them."""
+    if not stream:
+        return ""
+    tables = "\n\n".join(f"`{method}`:\n\n" + markdown_table([r for r in stream if r["method"] == method], "corruption",
+                                                              "metric", "{:.2f}")
+                          for method in dict.fromkeys(r["method"] for r in stream))
+    return f"""
+## Live repair (`posefix bench --protocol {stream[0]['protocol']} --task stream`, {stream[0]['n_windows']} windows)
+
+`posefix.Stream` pushes each window's frames one at a time, at batch 1 on 2 CPU threads; each push repairs the
+frames held (at most a window) and returns the newest frame, using no later one. `{STREAM_METHOD}` is the stream's
+defaults, `offline settings` the model as it runs offline; any other model named is played beside it with the
+stream's defaults. The offline r-ADE is of the offline repair of the same frames, which sees later frames too; the
+newest frame is also scored once every stream played holds a full window, what a stream that has run a while returns.
+
+{tables}
+"""
 
 
 def _describe(config: dict) -> str:

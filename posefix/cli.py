@@ -280,7 +280,9 @@ def repair(
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Output .npz (default: SOURCE.repaired.npz); "
                                           "with several inputs or a folder, the output folder."),
     batch_files: int = typer.Option(16, min=1, help="With several inputs: files of one length and rate repaired in one call."),
-    model: str = typer.Option("cmu25", "--model", help="Shipped model name (see `posefix models`) or a model folder."),
+    model: str = typer.Option("cmu25", "--model", help="Shipped model name (see `posefix models`) or a model folder; "
+                              "with --stream a skeleton name plays its stream model (e.g. cmu25-stream-repairer) where "
+                              "one is shipped."),
     method: RepairMethod = typer.Option(RepairMethod.repairer, help="repairer (diffusion), or a baseline: linear, pca, or a smoother for --denoise: "
                                         "savitzky-golay (window 7, order 2), one-euro (causal)."),
     steps: Optional[int] = typer.Option(None, help="Sampler steps: 50 = DDPM, fewer = DDIM (default: the model's)."),
@@ -309,7 +311,9 @@ def repair(
     if stream:
         if sources:
             raise PosefixInputError("--stream reads standard input; leave out the input files")
-        _repair_stream(_repair_stage(method, model), stream_format, fps, samples, {"steps": steps, "denoise": denoise},
+        from posefix.hub import stream_model
+
+        _repair_stream(_repair_stage(method, stream_model(model)), stream_format, fps, samples, {"steps": steps, "denoise": denoise},
                        seed)
         return
     if not sources:
@@ -512,9 +516,11 @@ def bench(
     predictor: str = typer.Option("mlp", help="With --task pipeline: zero-velocity, constant-velocity, mlp, tcd or MODULE:FACTORY."),
     data: Optional[Path] = typer.Option(None, help="CMU-Mocap folder with test/ (default ../shared/data/cmu_mocap)."),
     model: Optional[str] = typer.Option(None, help="Repairer to evaluate beside the baselines (default: the shipped one "
-                                        "for the protocol's skeleton, if any; 'none' for baselines only)."),
-    compare: Optional[list[str]] = typer.Option(None, help="With --task repair: another Repairer (name or folder) scored "
-                                                "in the same run, its rows named 'repairer NAME'; repeat the option."),
+                                        "for the protocol's skeleton, if any; with --task stream its stream model, played beside the "
+                                        "offline one; 'none' for baselines only)."),
+    compare: Optional[list[str]] = typer.Option(None, help="With --task repair or stream: another Repairer (name or "
+                                                "folder) scored in the same run, its rows named 'repairer NAME' (stream: "
+                                                "'NAME: stream ...'); repeat the option."),
     ablate: bool = typer.Option(False, "--ablate", help="With --task repair or pipeline: also score the Repairer with each "
                                 "of its inference steps switched off in turn (one row a step: what the step buys; "
                                 "pipeline: the forecast from each such repair). With forecast or pipeline: also the "
@@ -583,9 +589,13 @@ def bench(
         return
     windows = protocol_windows(protocol, data, task="repair" if task in (Task.repair, Task.speed, Task.stream) else "forecast",
                                quick=quick)
+    from posefix.hub import stream_model
+
+    chosen = model
     model, refiner, tcd = (_shipped_or(choice, kind, windows.skeleton, windows.fps)
                            for choice, kind in ((model, "repairer"), (refiner, "refiner"), (tcd, "tcd")))
-    repairer = None if model == "none" else _repair_stage(RepairMethod.repairer, model)
+    played = stream_model(model) if task == Task.stream and chosen is None and model != "none" else model
+    repairer = None if model == "none" else _repair_stage(RepairMethod.repairer, played)
     actions = f", {len(set(windows.groups))} actions: {', '.join(dict.fromkeys(windows.groups))}" if windows.groups is not None else ""
     console.print(f"{protocol}: {len(windows.windows)} test windows{' (quick subset)' if quick else ''}{actions}")
     with Progress(console=err_console, transient=True) as progress:
@@ -594,14 +604,21 @@ def bench(
 
             if repairer is None:
                 raise PosefixInputError("--task stream plays a Repairer frame by frame; pass --model")
-            chosen = patterns if corruption else list(STREAM_PATTERNS)
-            bar = progress.add_task("stream", total=len(chosen))
+            patterns_played = patterns if corruption else list(STREAM_PATTERNS)
+            bar = progress.add_task("stream", total=len(patterns_played))
             # One sample a frame, the Stream's default: the latency a live loop gets.
             every = max(1, len(windows.windows) // QUICK_WINDOWS) if quick else 10
-            records = run_stream_bench(windows, repairer, patterns=chosen, every=every, seed=seed,
-                                       samples=1, on_progress=lambda: progress.advance(bar))
-            tables = [report.pivot_table([r for r in records if r.method == method], f"live repair, frame by frame: {method} "
-                                         "(posefix.Stream, batch 1, 2 threads)", rows="corruption", columns="metric")
+            # The skeleton's stream model, by default, is played beside its offline model, whose offline repair
+            # every row is set beside.
+            others = {name: _repair_stage(RepairMethod.repairer, name) for name in compare or ()}
+            if played != model:
+                others = {f"{model} (offline model)": _repair_stage(RepairMethod.repairer, model), **others}
+            reference = next(iter(others.values())) if played != model else repairer
+            records = run_stream_bench(windows, repairer, patterns=patterns_played, every=every, seed=seed, samples=1,
+                                       compare=others, reference=reference, on_progress=lambda: progress.advance(bar))
+            tables = [report.pivot_table([r for r in records if r.method == method], "live repair, frame by frame: "
+                                         f"{method if ': ' in method else f'{played}: {method}'} (posefix.Stream, batch "
+                                         "1, 2 threads)", rows="corruption", columns="metric")
                       for method in dict.fromkeys(r.method for r in records)]
         elif task == Task.repair:
             from posefix.bench.repair import run_repair_bench
@@ -1037,6 +1054,8 @@ def card(
                                             "(e.g. --quick); default: the ablation rows of --repair, if any."),
     pipeline_ablation: Optional[Path] = typer.Option(None, help="Records of `posefix bench --task pipeline --ablate` "
                                                      "(a Repairer's card: the 80 ms forecast from each ablated repair)."),
+    stream: Optional[Path] = typer.Option(None, help="Records of `posefix bench --task stream --json FILE` (a "
+                                          "Repairer's card: per-frame latency and newest-frame error, live)."),
 ):
     """Write a model's CARD.md from its config, its provenance and the benchmark's JSON records."""
     from posefix.cards import write_forecast_card, write_repairer_card
@@ -1056,7 +1075,7 @@ def card(
         raise PosefixInputError(f"a {kind}'s card is written from benchmark records: pass {option} FILE")
     records = {}
     for name, path in (("repair", repair), ("forecast", forecast), ("speed", speed), ("mirrored", mirrored),
-                       ("ablation", ablation), ("pipeline", pipeline_ablation)):
+                       ("ablation", ablation), ("pipeline", pipeline_ablation), ("stream", stream)):
         if path is not None:
             try:
                 records[name] = json.loads(path.read_text())
@@ -1069,7 +1088,8 @@ def card(
             raise PosefixInputError(f"{forecast}: {exc}") from None
     else:
         written = write_repairer_card(folder, records["repair"], records.get("speed"), records.get("mirrored"),
-                                      tuple(limit or ()), records.get("ablation"), records.get("pipeline"))
+                                      tuple(limit or ()), records.get("ablation"), records.get("pipeline"),
+                                      records.get("stream"))
     console.print(f"wrote {written}")
 
 

@@ -56,11 +56,25 @@ def resolve(name_or_path: str | os.PathLike, kind: str) -> Path:
     if path.is_dir():
         return path
     shipped = [m for m in available() if m["kind"] == kind]
-    for entry in shipped:
-        if entry["name"] == str(name_or_path) or entry["skeleton"] == str(name_or_path):
+    name = str(name_or_path)
+    # A skeleton name picks its offline model ("cmu25" -> cmu25-repairer) before any other of that skeleton
+    # (cmu25-stream-repairer).
+    for entry in sorted(shipped, key=lambda m: m["name"] != f"{name}-{kind}"):
+        if entry["name"] == name or entry["skeleton"] == name:
             return entry["path"]
     names = ", ".join(m["name"] for m in shipped) or "none"
     raise PosefixWeightsError(f"no {kind} called {str(name_or_path)!r}: not a folder, and the shipped {kind}s are: {names}")
+
+
+def stream_model(name_or_path: str | os.PathLike, kind: str = "repairer") -> str | os.PathLike:
+    """The model a live stream plays for ``name_or_path``: for a skeleton name, its shipped stream model
+    ("cmu25" -> cmu25-stream-repairer, a network small enough for a frame's latency budget) where there is one;
+    any other name or folder as given."""
+    name = str(name_or_path)
+    streamed = f"{name}-stream-{kind}"
+    if not Path(name).is_dir() and any(m["name"] == streamed and m["kind"] == kind for m in available()):
+        return streamed
+    return name_or_path
 
 
 def sha256_of(path: Path) -> str:

@@ -1,7 +1,7 @@
 """Live repair: push one frame at a time, get the repaired frame back, causally (no later frame is used).
 
-    stream = posefix.Stream(Repairer.from_pretrained("cmu25"))
-    for frame in camera:                      # (J, 3) mm, NaN where the detector lost a joint
+    stream = posefix.Stream.from_pretrained("cmu25")  # the shipped cmu25 stream Repairer
+    for frame in camera:                              # (J, 3) mm, NaN where the detector lost a joint
         repaired = stream.push(frame).position
 
 Each push repairs the last ``window`` frames seen (the model's window) and returns the newest one, so memory
@@ -51,6 +51,16 @@ class Stream:
         self._masks: deque = deque(maxlen=self.window)
         self._confidence: deque = deque(maxlen=self.window)
         self._joints: int | None = None
+
+    @classmethod
+    def from_pretrained(cls, name_or_path: str = "cmu25", **kwargs) -> Stream:
+        """A stream of a shipped Repairer: a skeleton name plays its stream model where one is shipped (a narrower
+        network, for a push within a frame's budget; posefix.hub.stream_model), else its offline model; a model
+        name or folder plays that model. ``kwargs`` go to the constructor."""
+        from posefix.hub import stream_model
+        from posefix.models import Repairer
+
+        return cls(Repairer.from_pretrained(stream_model(name_or_path)), **kwargs)
 
     def push(self, position, confidence=None) -> StreamFrame:
         """Repair the newest frame from it and the frames before it."""

@@ -23,6 +23,11 @@ QUICK = {
                        "repairer.depth=1", "repairer.width=32", "sampler.windows=4", "sampler.samplers=[[1,1],[2,2]]",
                        "gap-blend.stride=25", "gap-blend.draws=1", "end-correction.speeds=[1.0]", "end-correction.stride=25", "end-correction.phases=[0.0]",
                        "uncertainty.stride=25", 'uncertainty.patterns=["random-joints-0.4","gauss-25"]', "uncertainty.min_count=5"],
+    "cmu25-stream-repairer": ["*.iterations=3", 'repairer.held_out=["walking/walking_5"]', "repairer.speeds=[1.0]",
+                              "repairer.depth=1", "repairer.width=32", "sampler.windows=4", "sampler.samplers=[[1,1]]",
+                              "gap-blend.stride=25", "gap-blend.draws=1", "end-correction.speeds=[1.0]",
+                              "end-correction.stride=25", "end-correction.phases=[0.0]", "uncertainty.stride=25",
+                              'uncertainty.patterns=["random-joints-0.4"]', "uncertainty.min_count=5"],
     "cmu25-mlp": ["forecaster.iterations=3", "forecaster.width=32", 'forecaster.held_out=["soccer/soccer_1"]', "forecaster.depth=1"],
     "cmu25-refiner": ["refiner.iterations=2", "refiner.strength_windows=4", "refiner.strengths=[0.5,1.0]",
                       'refiner.held_out=["soccer/soccer_1"]', "blend.stride=25", "gate.stride=25"],
@@ -31,6 +36,10 @@ QUICK = {
                         "sampler.windows=4", "sampler.samplers=[[1,1],[1,2]]", "uncertainty.min_count=5",
                         'uncertainty.patterns=["random-joints-0.4","leg-arm"]', "gap-steps.pieces=2", "gap-steps.gaps=[60]",
                         "gap-steps.samples=1"],
+    "h36m17-stream-repairer": ["*.iterations=3", "repairer.depth=1", "repairer.width=32", "repairer.speeds=[1.0]",
+                               "sampler.windows=4", "sampler.samplers=[[1,1]]", "uncertainty.min_count=5",
+                               'uncertainty.patterns=["random-joints-0.4"]', "gap-steps.pieces=2", "gap-steps.gaps=[60]",
+                               "gap-steps.samples=1"],
     "h36m22-repairer": ["*.iterations=3", "repairer.depth=1", "repairer.width=32", "repairer.speeds=[1.0]",
                         "sampler.windows=4", "sampler.samplers=[[1,1]]", "uncertainty.min_count=5", "uncertainty.stride=25",
                         'uncertainty.patterns=["random-joints-0.4"]', "gap-steps.pieces=2", "gap-steps.gaps=[60]",
@@ -235,6 +244,32 @@ def test_card_is_written_from_provenance_and_records(quick_runs, tmp_path):
     bare.mkdir()
     result = CliRunner().invoke(app, ["card", str(bare), "--repair", str(tmp_path / "repair.json")])
     assert result.exit_code != 0 and "no provenance.json" in str(result.exception) + result.output
+
+
+def test_a_stream_repairers_card_carries_the_live_benchmark(quick_runs, tmp_path):
+    final = final_copy(quick_runs, "cmu25-stream-repairer", tmp_path)
+
+    def record(method, metric, value, corruption="random-joints-0.4", task="repair"):
+        return {"method": method, "corruption": corruption, "metric": metric, "value": value, "n_windows": 40,
+                "seconds": 1.0, "task": task, "protocol": "cmu25@25fps", "kind": "deployable"}
+
+    (tmp_path / "repair.json").write_text(json.dumps([record("linear-interp", "r-ADE", 13.3), record("pca", "r-ADE", 10.3),
+                                                      record("repairer", "r-ADE", 4.7)]))
+    live = [record(method, metric, value, corruption, "stream")
+            for method, base in (("stream (1 sample)", 7.0), ("cmu25 (offline model): stream (1 sample)", 12.0))
+            for corruption, extra in (("leg-arm", 0.5), ("estimator", 1.5))
+            for metric, value in (("ms per frame (median)", base + extra), ("newest-frame r-ADE (mm)", 6.0 + extra))]
+    (tmp_path / "stream.json").write_text(json.dumps(live))
+    result = CliRunner().invoke(app, ["card", str(final), "--repair", str(tmp_path / "repair.json"),
+                                      "--stream", str(tmp_path / "stream.json")])
+    assert result.exit_code == 0, result.output
+    card = (final / "CARD.md").read_text()
+    # The headline gives the stream's own latency over the patterns played, not the offline model's beside it.
+    assert card.startswith("# cmu25-stream-repairer\n\n> r-ADE 4.7 mm at random-joints-0.4 (linear interpolation 13.3, "
+                           "PCA 10.3); live, 7.5-8.5 ms per pushed frame (median) on 2 CPU threads\n")
+    live_section = card.split("## Live repair (`posefix bench --protocol cmu25@25fps --task stream`, 40 windows)")[1]
+    assert "| leg-arm | 7.50 | 6.50 |" in live_section and "| estimator | 13.50 | 7.50 |" in live_section
+    assert live_section.index("`stream (1 sample)`") < live_section.index("`cmu25 (offline model): stream (1 sample)`")
 
 
 def forecast_record(method, value, corruption="clean", kind="deployable", ms=1000):

@@ -76,6 +76,20 @@ def test_bad_frames_are_refused(repairer):
         Stream(repairer, nonsense=1)
 
 
+def test_a_skeleton_name_streams_its_narrow_stream_model_and_repairs_offline_with_its_offline_model():
+    from posefix.hub import resolve, stream_model
+
+    for skeleton, window in (("cmu25", 25), ("h36m17", 25)):
+        assert resolve(skeleton, "repairer").name == f"{skeleton}-repairer"
+        assert stream_model(skeleton) == f"{skeleton}-stream-repairer"
+        live, offline = Stream.from_pretrained(skeleton), Repairer.from_pretrained(skeleton)
+        assert live.window == window and live.stage.skeleton == skeleton
+        assert live.stage.network.config.width < offline.network.config.width
+    assert stream_model("h36m22") == "h36m22"  # no stream model shipped: the offline one plays
+    assert stream_model("cmu25-repairer") == "cmu25-repairer"  # a model named plays as named
+    assert Stream.from_pretrained("cmu25-repairer").window == 50
+
+
 def test_repair_stream_reads_standard_input_and_writes_each_frame(occluded):
     lines = "".join(json.dumps([None if not np.isfinite(j).all() else j.tolist() for j in frame]) + "\n"
                     for frame in occluded[:30])
@@ -85,6 +99,10 @@ def test_repair_stream_reads_standard_input_and_writes_each_frame(occluded):
     records = [json.loads(line) for line in result.stdout.splitlines()]
     assert [r["frame"] for r in records] == list(range(30))
     assert np.isfinite(np.array(records[-1]["positions"])).all() and len(records[-1]["positions"]) == 25
+    # The default model (cmu25) plays the cmu25 stream model, as posefix.Stream.from_pretrained does.
+    live = Stream.from_pretrained("cmu25")
+    expected = [live.push(frame).position for frame in occluded[:30]]
+    np.testing.assert_allclose([r["positions"] for r in records], expected, atol=0.01)
     bad = subprocess.run([sys.executable, "-m", "posefix.cli", "repair", "--stream"], input="[[1, 2, 3]\n",
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "line 1: not JSON" in bad.stderr
@@ -166,3 +184,29 @@ def test_the_stream_benchmark_times_the_stream_settings_beside_the_stage_as_give
             for w in range(len(clean))]
     assert by[("stream (1 sample), offline settings", "newest-frame r-ADE, full window held (mm)")] == pytest.approx(
         np.concatenate(last).mean(), rel=1e-5)
+
+
+def test_the_stream_benchmark_plays_a_stream_model_beside_its_offline_model(repairer, walking):
+    from posefix.bench.protocols import WindowSet
+    from posefix.bench.stream import run_stream_bench
+
+    narrow = Repairer.from_pretrained("cmu25-stream-repairer")
+    clean = walking.positions[None, :50]
+    windows = WindowSet("cmu25@25fps", 50, 0, 25.0, "cmu25", clean)
+    records = run_stream_bench(windows, narrow, patterns=["leg-arm"], every=1, threads=torch.get_num_threads(),
+                               compare={"cmu25": repairer}, reference=repairer)
+    by = {(r.method, r.metric): r.value for r in records}
+    played = ("stream (1 sample)", "stream (1 sample), offline settings", "cmu25: stream (1 sample)")
+    assert {r.method for r in records} == set(played)
+    observed, mask = corrupt_windows(clean, "leg-arm", "cmu25", 0)
+    offline = repairer.repair(observed[0], mask[0], samples=1, seed=0).positions
+    hidden = [t for t in range(1, 50) if not mask[0, t].all()]
+    expected = np.concatenate([joint_errors(offline[t], clean[0, t])[~mask[0, t]] for t in hidden]).mean()
+    for method in played:  # every row is set beside the offline model's repair of the same frames
+        assert by[(method, "offline r-ADE, same frames (mm)")] == pytest.approx(expected, rel=1e-5)
+    # The narrow model holds 25 frames, the offline one 50: both are scored "full window held" where both are, the
+    # last frame of these windows.
+    live = Stream(narrow)
+    newest = [live.push(frame).position for frame in observed[0]][-1]
+    assert by[("stream (1 sample)", "newest-frame r-ADE, full window held (mm)")] == pytest.approx(
+        joint_errors(newest, clean[0, -1])[~mask[0, -1]].mean(), rel=1e-5)

@@ -45,26 +45,33 @@ def network_clock(stage):
 
 
 def run_stream_bench(windows: WindowSet, repairer, *, patterns=STREAM_PATTERNS, every: int = 10, samples: int = 1,
-                     threads: int = 2, seed: int = 0, on_progress=None) -> list[Record]:
+                     threads: int = 2, seed: int = 0, compare: dict | None = None, reference=None,
+                     on_progress=None) -> list[Record]:
     """Every ``every``-th window is played frame by frame (its first frames warm the stream up like any other), with
-    the stream's settings (``RepairStage.for_stream``) and, beside them, with the stage as given (what they buy).
-    The newest frame's error is given over every frame and, apart, over the frames pushed once the stream holds a
-    full window (what a stream that has run a while returns; in windows as long as the stream's, only the last).
-    The share of the time spent in the network's forward passes says how much of the latency a cheaper network
-    could remove; the rest is the hand-made steps around it and the Python between them."""
+    the stream's settings (``RepairStage.for_stream``) and, beside them, with the stage as given (what they buy);
+    each of ``compare`` ({label: stage}, e.g. the offline model of a stream model) is played with the stream's
+    settings beside them. The offline repair set beside every row is ``reference``'s (default: ``repairer``'s).
+    The newest frame's error is given over every frame and, apart, over the frames pushed once every stream played
+    holds a full window (what a stream that has run a while returns; in windows as long as the longest stream's,
+    only the last). The share of the time spent in the network's forward passes says how much of the latency a
+    cheaper network could remove; the rest is the hand-made steps around it and the Python between them."""
     torch.set_num_threads(threads)
     clean = windows.windows[::every]
     records = []
     common = dict(task="stream", protocol=windows.protocol, n_windows=len(clean))
     name = f"stream ({samples} sample{'s' if samples > 1 else ''})"
+    played = [(name, repairer, True), (f"{name}, offline settings", repairer, False)]
+    played += [(f"{label}: {name}", stage, True) for label, stage in (compare or {}).items()]
+    reference = repairer if reference is None else reference
+    settled = max(Stream(stage, fps=windows.fps).window for _, stage, _ in played)
     for pattern in patterns:
         observed, mask = corrupt_windows(clean, pattern, windows.skeleton, seed)
-        offline = repairer.repair(observed, mask, fps=windows.fps, samples=samples, seed=seed).positions
-        for method, stream_settings in ((name, True), (f"{name}, offline settings", False)):
+        offline = reference.repair(observed, mask, fps=windows.fps, samples=samples, seed=seed).positions
+        for method, stage, stream_settings in played:
             latencies, live_errors, offline_errors, apart, full_window = [], [], [], [], []
-            with network_clock(repairer) as in_network:
+            with network_clock(stage) as in_network:
                 for w in range(len(clean)):
-                    stream = Stream(repairer, fps=windows.fps, samples=samples, seed=seed, stream_settings=stream_settings)
+                    stream = Stream(stage, fps=windows.fps, samples=samples, seed=seed, stream_settings=stream_settings)
                     for t in range(clean.shape[1]):
                         start = time.perf_counter()
                         frame = stream.push(observed[w, t])
@@ -74,7 +81,7 @@ def run_stream_bench(windows: WindowSet, repairer, *, patterns=STREAM_PATTERNS, 
                             live_errors.append(joint_errors(frame.position, clean[w, t])[missing])
                             offline_errors.append(joint_errors(offline[w, t], clean[w, t])[missing])
                             apart.append(joint_errors(frame.position, offline[w, t])[missing])
-                            if t + 1 >= stream.window:
+                            if t + 1 >= settled:
                                 full_window.append(live_errors[-1])
             ms = np.array(latencies) * 1000
             metrics = [("ms per frame (median)", np.median(ms)), ("ms per frame (95th percentile)", np.percentile(ms, 95)),
