@@ -358,8 +358,9 @@ STREAM_METHOD = "stream (1 sample)"  # the row of posefix.Stream's defaults in `
 
 
 def _stream_headline(stream: list[dict]) -> str:
+    # The slowest pattern's median: on some (missing-frames) most frames arrive whole and pass through unrepaired.
     ms = [r["value"] for r in stream if r["method"] == STREAM_METHOD and r["metric"] == "ms per frame (median)"]
-    return f"; live, {min(ms):.1f}-{max(ms):.1f} ms per pushed frame (median) on 2 CPU threads" if ms else ""
+    return f"; live, {max(ms):.1f} ms per pushed frame (median, slowest pattern) on 2 CPU threads" if ms else ""
 
 
 def _stream_section(stream: list[dict]) -> str:
@@ -377,6 +378,7 @@ frames held (at most a window) and returns the newest frame, using no later one.
 defaults, `offline settings` the model as it runs offline; any other model named is played beside it with the
 stream's defaults. The offline r-ADE is of the offline repair of the same frames, which sees later frames too; the
 newest frame is also scored once every stream played holds a full window, what a stream that has run a while returns.
+A frame that arrives whole and exact comes back as it is, unrepaired: most of missing-frames' frames do (its median).
 
 {tables}
 """

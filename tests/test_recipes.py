@@ -264,9 +264,9 @@ def test_a_stream_repairers_card_carries_the_live_benchmark(quick_runs, tmp_path
                                       "--stream", str(tmp_path / "stream.json")])
     assert result.exit_code == 0, result.output
     card = (final / "CARD.md").read_text()
-    # The headline gives the stream's own latency over the patterns played, not the offline model's beside it.
+    # The headline gives the stream's own latency on its slowest pattern, not the offline model's beside it.
     assert card.startswith("# cmu25-stream-repairer\n\n> r-ADE 4.7 mm at random-joints-0.4 (linear interpolation 13.3, "
-                           "PCA 10.3); live, 7.5-8.5 ms per pushed frame (median) on 2 CPU threads\n")
+                           "PCA 10.3); live, 8.5 ms per pushed frame (median, slowest pattern) on 2 CPU threads\n")
     live_section = card.split("## Live repair (`posefix bench --protocol cmu25@25fps --task stream`, 40 windows)")[1]
     assert "| leg-arm | 7.50 | 6.50 |" in live_section and "| estimator | 13.50 | 7.50 |" in live_section
     assert live_section.index("`stream (1 sample)`") < live_section.index("`cmu25 (offline model): stream (1 sample)`")
