@@ -313,8 +313,8 @@ def repair(
             raise PosefixInputError("--stream reads standard input; leave out the input files")
         from posefix.hub import stream_model
 
-        _repair_stream(_repair_stage(method, stream_model(model)), stream_format, fps, samples, {"steps": steps, "denoise": denoise},
-                       seed)
+        _repair_stream(_repair_stage(method, stream_model(model)), stream_format, fps, samples,
+                       {"steps": steps, "denoise": denoise}, seed)
         return
     if not sources:
         raise PosefixInputError("name the file(s) to repair, or pass --stream to read frames from standard input")
@@ -516,8 +516,8 @@ def bench(
     predictor: str = typer.Option("mlp", help="With --task pipeline: zero-velocity, constant-velocity, mlp, tcd or MODULE:FACTORY."),
     data: Optional[Path] = typer.Option(None, help="CMU-Mocap folder with test/ (default ../shared/data/cmu_mocap)."),
     model: Optional[str] = typer.Option(None, help="Repairer to evaluate beside the baselines (default: the shipped one "
-                                        "for the protocol's skeleton, if any; with --task stream its stream model, played beside the "
-                                        "offline one; 'none' for baselines only)."),
+                                        "for the protocol's skeleton, if any; with --task stream its stream model, "
+                                        "played beside the offline one; 'none' for baselines only)."),
     compare: Optional[list[str]] = typer.Option(None, help="With --task repair or stream: another Repairer (name or "
                                                 "folder) scored in the same run, its rows named 'repairer NAME' (stream: "
                                                 "'NAME: stream ...'); repeat the option."),
