@@ -608,12 +608,11 @@ def bench(
             bar = progress.add_task("stream", total=len(patterns_played))
             # One sample a frame, the Stream's default: the latency a live loop gets.
             every = max(1, len(windows.windows) // QUICK_WINDOWS) if quick else 10
-            # The skeleton's stream model, by default, is played beside its offline model, whose offline repair
-            # every row is set beside.
             others = {name: _repair_stage(RepairMethod.repairer, name) for name in compare or ()}
-            if played != model:
-                others = {f"{model} (offline model)": _repair_stage(RepairMethod.repairer, model), **others}
-            reference = next(iter(others.values())) if played != model else repairer
+            reference = repairer
+            if played != model:  # the skeleton's stream model: its offline model beside it sets the offline repair
+                reference = _repair_stage(RepairMethod.repairer, model)
+                others = {f"{model} (offline model)": reference, **others}
             records = run_stream_bench(windows, repairer, patterns=patterns_played, every=every, seed=seed, samples=1,
                                        compare=others, reference=reference, on_progress=lambda: progress.advance(bar))
             tables = [report.pivot_table([r for r in records if r.method == method], "live repair, frame by frame: "
