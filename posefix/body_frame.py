@@ -7,6 +7,11 @@ root -> spine against the model's mean pose (a least-squares rotation, Kabsch), 
 take the rotation interpolated between their neighbours (scipy's Slerp), and a noisy sequence has each rotation
 fitted to a window of frames at once, so the estimator's jitter on three joints does not turn the whole body. A
 sequence already in the pelvis frame (its hips where the mean pose has them) keeps the identity.
+
+The hips fix a frame's x axis exactly, its turn about them only through the spine, which bends: a frame found frame
+by frame from the spine wobbles as the body bends, which the model never saw (the reader zeroes the root rotation
+of every frame). With ``steady`` an exact sequence's frames take their x axis from their own hips and the up axis
+from the mean over a window of frames, so the frame follows the body's turns and not its spine.
 """
 
 from __future__ import annotations
@@ -35,13 +40,16 @@ def frame_joints(skeleton: str) -> list[int] | None:
 
 
 def pelvis_rotations(positions: np.ndarray, mask: np.ndarray, mean_pose: np.ndarray, joints: list[int],
-                     pool: np.ndarray | None = None) -> np.ndarray | None:
+                     pool: np.ndarray | None = None, steady: np.ndarray | None = None) -> np.ndarray | None:
     """(B, T, J, 3) positions, (B, T, J) mask -> (B, T, 3, 3) each frame's rotation from the pelvis frame
     (positions ~ R @ pelvis-frame positions), or None where no frame of a sequence fixes it.
 
     ``pool`` (B,) frames: a sequence's rotation at each frame is fitted to that many frames around it at once (kept
     inside the sequence), not to the frame alone. Noisy sequences need it: a 50 mm error on a hip 130 mm from the
     root turns a single frame's fit by tens of degrees, and one fit to a window of frames averages that out.
+    ``steady`` (B,) frames: where above 0, each frame's x axis comes from its own hips and its up axis is the mean of
+    the frames' up axes over that many frames around it (for exact sequences: the hips fix x exactly, the spine
+    does not fix up).
     """
     root, children = joints[0], joints[1:]
     batch, frames = positions.shape[:2]
@@ -58,6 +66,9 @@ def pelvis_rotations(positions: np.ndarray, mask: np.ndarray, mean_pose: np.ndar
         for b in np.flatnonzero(np.asarray(pool) > 1):
             products[b], fixed[b] = _pooled(products[b], fixed[b], int(pool[b]))
     rotations = _nearest_rotation(products.reshape(-1, 3, 3)).reshape(batch, frames, 3, 3)
+    if steady is not None:
+        for b in np.flatnonzero(np.asarray(steady) > 0):
+            rotations[b], fixed[b] = _steady_up(rotations[b], vectors[b], seen[b], fixed[b], int(steady[b]))
     hips_seen = seen[..., :2, None]
     mean_hips = (vectors[:, :, :2] * hips_seen).sum(axis=1) / np.maximum(hips_seen.sum(axis=1), 1)  # (B, 2, 3)
     off = np.linalg.norm(mean_hips - reference[:2], axis=-1)
@@ -76,13 +87,33 @@ def pelvis_rotations(positions: np.ndarray, mask: np.ndarray, mean_pose: np.ndar
     return rotations.astype(np.float32)
 
 
+def _steady_up(rotations: np.ndarray, vectors: np.ndarray, seen: np.ndarray, fixed: np.ndarray,
+               width: int) -> tuple[np.ndarray, np.ndarray]:
+    """(T, 3, 3) per-frame rotations, (T, 3, 3) root -> (right hip, left hip, spine) vectors and (T, 3) which were
+    seen, (T,) frames that fix the frame -> the rotations with each frame's x axis along its hips (right to left, as
+    in the mean pose) and its up axis (y) the mean of the fixed frames' over ``width`` frames around it, made normal to
+    x; and the frames now fixed: those that fixed it, and those that see a hip with a fixed frame within ``width``."""
+    up, near = _pooled(rotations[:, :, 1] * fixed[:, None], fixed, width)
+    across = seen[:, 1, None] * vectors[:, 1] - seen[:, 0, None] * vectors[:, 0]
+    hip = seen[:, :2].any(axis=-1)
+    x = np.where(hip[:, None], across, rotations[:, :, 0])
+    x /= np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-9)
+    y = up - (up * x).sum(axis=-1, keepdims=True) * x
+    length = np.linalg.norm(y, axis=-1, keepdims=True)
+    y /= np.maximum(length, 1e-9)
+    usable = near & (length[:, 0] > 1e-6)
+    turned = np.where(usable[:, None, None], np.stack([x, y, np.cross(x, y)], axis=-1), rotations)
+    return turned, fixed | (usable & hip)
+
+
 def _pooled(products: np.ndarray, fixed: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray]:
-    """(T, 3, 3) per-frame Kabsch products, (T,) frames that fix the frame -> the same summed over ``width`` frames
-    around each frame (the run shifted to stay inside the sequence)."""
+    """(T, ...) per-frame values (Kabsch products, up axes), (T,) frames that fix the frame -> the values summed over
+    ``width`` frames around each frame (the run shifted to stay inside the sequence), and whether a frame that fixes
+    the frame is among them."""
     frames = len(products)
     width = min(width, frames)
     start = np.clip(np.arange(frames) - width // 2, 0, frames - width)
-    summed = np.concatenate([np.zeros((1, 3, 3)), np.cumsum(products, axis=0)])
+    summed = np.concatenate([np.zeros((1,) + products.shape[1:]), np.cumsum(products, axis=0)])
     counts = np.concatenate([[0], np.cumsum(fixed)])
     return summed[start + width] - summed[start], counts[start + width] > counts[start]
 

@@ -621,6 +621,7 @@ def bench(
                       for method in dict.fromkeys(r.method for r in records)]
         elif task == Task.repair:
             from posefix.bench.repair import run_repair_bench
+            from posefix.models.repairer import BODY_FRAME_STEP, STEADY_UP_STEP
 
             from posefix.validate import check_fps
 
@@ -639,9 +640,10 @@ def bench(
             # Other rates re-read the same windows from the recordings.
             default_rates = [25.0, 60.0, 120.0] if protocol == "cmu25@25fps" else [windows.fps]
             rates = list(dict.fromkeys(check_fps(r, "--rate") for r in (rate or default_rates)))
-            # Seen from cameras: the ablation's rows other than the body frame's would repeat the protocol's own.
+            # Seen from cameras: the ablation's rows other than the pelvis frame's steps would repeat the protocol's own.
+            frame_steps = [f" without {step}" for step in (BODY_FRAME_STEP, STEADY_UP_STEP)]
             turned = {name: stage for name, stage in methods.items()
-                      if cameras and (" without " not in name or "body-frame" in name)}
+                      if cameras and (" without " not in name or any(name.endswith(step) for step in frame_steps))}
             bar = progress.add_task("repair", total=len(patterns) * (len(methods) * len(rates) + len(turned)))
             records = []
             if turned:

@@ -87,3 +87,44 @@ def test_a_noisy_sequence_has_its_pelvis_frame_fitted_to_a_window_of_frames(walk
     # A window as long as the sequence gives one rotation for all of its frames.
     whole = pelvis_rotations(noisy, mask, walk.mean(axis=0), joints, pool=np.array([len(walk)]))[0]
     np.testing.assert_allclose(whole, np.broadcast_to(whole[0], whole.shape), atol=1e-6)
+
+
+def test_an_exact_sequence_keeps_a_steady_up_axis_and_each_frames_x_axis_on_its_hips(walk):
+    joints = frame_joints("h36m17")
+    # The subject turns about the pelvis's up axis (y) by 90 degrees over the sequence, seen from a tilted camera.
+    camera = Rotation.from_euler("xyz", [80, -25, 140], degrees=True)
+    turning = Rotation.from_euler("y", np.linspace(0, 90, len(walk))[:, None], degrees=True)
+    truth = camera * turning
+    seen = np.einsum("tij,tkj->tki", truth.as_matrix(), walk).astype(np.float32)[None]
+    mask = np.ones(seen.shape[:3], bool)
+    mask[0, ::3, joints[3]] = False  # the spine unseen in every third frame
+    per_frame = pelvis_rotations(seen, mask, walk.mean(axis=0), joints)[0]
+    steady = pelvis_rotations(seen, mask, walk.mean(axis=0), joints, steady=np.array([25]))[0]
+    # The spine bends as the subject walks: frames fitted to it wobble; the steady frame follows the turn.
+    assert np.median(_angles_deg(per_frame, truth)) > 2 * np.median(_angles_deg(steady, truth))
+    assert _angles_deg(steady, truth).max() < 2.0
+    hips = seen[0, :, joints[2]] - seen[0, :, joints[1]]
+    np.testing.assert_allclose(steady[:, :, 0], hips / np.linalg.norm(hips, axis=-1, keepdims=True), atol=1e-5)
+    np.testing.assert_allclose(np.einsum("tji,tjk->tik", steady, steady), np.broadcast_to(np.eye(3), steady.shape), atol=1e-5)
+    assert np.allclose(np.linalg.det(steady), 1.0, atol=1e-5)
+
+
+def test_the_steady_up_axis_repairs_exact_joints_seen_from_a_camera_closer_to_the_truth(tmp_path_factory):
+    root = unpack_h36m(tmp_path_factory.mktemp("h36m-s11"), "S11")
+    model = Repairer.from_pretrained("h36m17-repairer")
+    motion = read_expmap(root / "S11" / "discussion_1.txt", fps=25.0, skeleton="h36m17", format="h36m").positions
+    windows = np.stack([motion[s:s + 25] for s in range(0, 1000, 50)])
+    cameras = Rotation.random(len(windows), random_state=1).as_matrix().astype(np.float32)
+    seen = np.einsum("nij,ntkj->ntki", cameras, windows)
+    mask = np.random.default_rng(0).random(seen.shape[:3]) > 0.2
+    holes = np.where(mask[..., None], seen, np.nan)
+    assert "steady-up" in model.active_steps() and "steady-up" not in model.without("steady-up").active_steps()
+
+    def error(repairer):
+        return np.linalg.norm(repairer.repair(holes, seed=0, samples=1).positions - seen, axis=-1)[~mask].mean()
+
+    with_steady, without = error(model), error(model.without("steady-up"))
+    in_pelvis_frame = np.linalg.norm(model.repair(np.where(mask[..., None], windows, np.nan), seed=0, samples=1).positions
+                                     - windows, axis=-1)[~mask].mean()
+    assert with_steady < 0.9 * without
+    assert with_steady < 1.1 * in_pelvis_frame

@@ -84,10 +84,12 @@ INFERENCE_STEPS = {
 RUNTIME_STEPS = {
     "body-frame": "each frame is turned into the pelvis frame the model was trained in, and the repair turned back "
                   "(posefix.body_frame)",
+    "steady-up": "an exact sequence's pelvis frame takes each frame's x axis from its hips and the up axis from the mean "
+                 "over a model window of frames, not from each frame's spine, which bends (posefix.body_frame)",
     "temporal-smoothing": "a denoised sequence's repair is smoothed in time (Savitzky-Golay, 0.2 s either side, order 2), so "
                           "the network's noise-driven jitter from frame to frame does not reach the output",
 }
-BODY_FRAME_STEP, SMOOTHING_STEP = RUNTIME_STEPS
+BODY_FRAME_STEP, STEADY_UP_STEP, SMOOTHING_STEP = RUNTIME_STEPS
 # Chosen on Human3.6M's validation subject (S11, estimator noise, 25 fps): 4-7 frames either side gave the same
 # MPJPE and acceleration error, 3 a larger acceleration error, 10 a larger MPJPE.
 SMOOTHING_HALF_SECONDS = 0.2
@@ -100,7 +102,8 @@ def run_order(listed: list[str], runtime: list[str]) -> list[str]:
     if SMOOTHING_STEP in runtime:  # after the network's repair, before anything that moves it onto rigid lengths
         after = [i for i, step in enumerate(steps) if step in ("rigid-projection", "end-correction", "calibrated-uncertainty")]
         steps.insert(after[0] if after else len(steps), SMOOTHING_STEP)
-    return ([BODY_FRAME_STEP] if BODY_FRAME_STEP in runtime else []) + steps
+    frame = [step for step in (BODY_FRAME_STEP, STEADY_UP_STEP) if step in runtime]
+    return frame + steps
 
 
 class RepairerConfig(DiffusionModelConfig):
@@ -195,6 +198,7 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
         self.end_correction = (EndCorrection(config.end_correction, config.network.joints)
                                if config.end_correction is not None else None)
         self.body_frame = True  # turn input into the pelvis frame where the model was trained in it (BODY_FRAME_STEP)
+        self.steady_up = True  # an exact sequence's pelvis frame keeps a steady up axis (STEADY_UP_STEP)
         self.temporal_smoothing = True  # smooth a denoised sequence's repair in time (SMOOTHING_STEP)
         self.rigid_sweeps = SWEEPS  # of both projections onto the rigid lengths (posefix.rigid)
 
@@ -220,7 +224,9 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
                 "stretch-noise-detection": c.rigid is None, "end-correction": self.end_correction is None,
                 "gap-blend": c.gap_blend is None,
                 "calibrated-uncertainty": c.uncertainty is None}
-        runtime = {BODY_FRAME_STEP: self.in_pelvis_frame and self.body_frame, SMOOTHING_STEP: self.temporal_smoothing}
+        in_frame = self.in_pelvis_frame and self.body_frame
+        runtime = {BODY_FRAME_STEP: in_frame, STEADY_UP_STEP: in_frame and self.steady_up,
+                   SMOOTHING_STEP: self.temporal_smoothing}
         return [step for step in run_order(c.inference, [s for s, on in runtime.items() if on]) if not idle.get(step, False)]
 
     @property
@@ -234,6 +240,7 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
             raise PosefixInputError(f"unknown inference step {step!r}; choose from {', '.join([*RUNTIME_STEPS, *INFERENCE_STEPS])}")
         copy = self.with_config(inference=[s for s in self.config.inference if s != step])
         copy.body_frame = self.body_frame and step != BODY_FRAME_STEP
+        copy.steady_up = self.steady_up and step != STEADY_UP_STEP
         copy.temporal_smoothing = self.temporal_smoothing and step != SMOOTHING_STEP
         copy.rigid_sweeps = self.rigid_sweeps
         return copy
@@ -604,13 +611,15 @@ class Repairer(ConditionalDenoiser, RepairStage, PretrainedModel, kind="repairer
     def _pelvis_rotations(self, values, observed, noisy, fps) -> np.ndarray | None:
         """Each frame's rotation into the pelvis frame, for a model trained in it (None: not one, or the input
         never shows the joints that fix that frame; it is then repaired as it comes). A noisy sequence's rotations
-        are fitted to one model window of frames at a time."""
+        are fitted to one model window of frames at a time; an exact one's up axis is averaged over one
+        (``STEADY_UP_STEP``)."""
         if not self.in_pelvis_frame:
             return None
         joints = frame_joints(self.skeleton)
         mean_pose = np.asarray(self.config.normalisation.mean_pose, np.float64)
         window = max(1, round(self.config.window * fps / self.config.fps))
-        return pelvis_rotations(values, observed, mean_pose, joints, pool=np.where(noisy, window, 1))
+        steady = np.where(noisy, 0, window) if self.steady_up else None
+        return pelvis_rotations(values, observed, mean_pose, joints, pool=np.where(noisy, window, 1), steady=steady)
 
     def _repair_sequences(self, values, observed, conf, noisy, fps, steps, samples, generator) -> np.ndarray:
         """Sequences (B, T, J, 3) at ``fps`` -> samples (S, B, T, J, 3), upsampled first (``upsampling``) or in
