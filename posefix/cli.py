@@ -545,7 +545,8 @@ def bench(
                                   "missing (repeat the option)."),
     cameras: bool = typer.Option(False, "--cameras", help="With --task repair: also score every window seen from a random "
                                  "camera (one seeded random rotation a window), as 3D pose estimators report poses; rows "
-                                 "named '(camera frame)'."),
+                                 "named '(camera frame)'. With --task stream: play the windows seen from those cameras "
+                                 "instead."),
     rate: Optional[list[float]] = typer.Option(None, help="With --task repair: score the windows read at this frame "
                                                "rate (the same seconds of motion, more or fewer frames); repeat the "
                                                "option. Default: 25, 60 and 120 for cmu25@25fps; the protocol's own 25 "
@@ -605,6 +606,12 @@ def bench(
             if repairer is None:
                 raise PosefixInputError("--task stream plays a Repairer frame by frame; pass --model")
             patterns_played = patterns if corruption else list(STREAM_PATTERNS)
+            if cameras:
+                from dataclasses import replace
+
+                from posefix.bench.protocols import seen_from_cameras
+
+                windows = replace(seen_from_cameras(windows, seed), protocol=f"{windows.protocol}, seen from random cameras")
             bar = progress.add_task("stream", total=len(patterns_played))
             # One sample a frame, the Stream's default: the latency a live loop gets.
             every = max(1, len(windows.windows) // QUICK_WINDOWS) if quick else 10
@@ -617,7 +624,8 @@ def bench(
                                        compare=others, reference=reference, on_progress=lambda: progress.advance(bar))
             tables = [report.pivot_table([r for r in records if r.method == method], "live repair, frame by frame: "
                                          f"{method if ': ' in method else f'{played}: {method}'} (posefix.Stream, batch "
-                                         "1, 2 threads)", rows="corruption", columns="metric")
+                                         f"1, 2 threads){', seen from random cameras' if cameras else ''}",
+                                         rows="corruption", columns="metric")
                       for method in dict.fromkeys(r.method for r in records)]
         elif task == Task.repair:
             from posefix.bench.repair import run_repair_bench
